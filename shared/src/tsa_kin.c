@@ -42,15 +42,21 @@ static tsa_status_t contraction_of_x(float L0, float x, float *contraction, floa
     return TSA_OK;
 }
 
+/* The constant-radius string state at theta: parameters and theta checked first. */
+static tsa_status_t const_radius_state(const tsa_kin_params_t *p, float theta_rad, float *contraction, float *length)
+{
+    tsa_status_t st = tsa_kin_params_check(p);
+    if (st != TSA_OK) return st;
+    if (!finite_f(theta_rad)) return TSA_ERR_NAN;
+    return contraction_of_x(p->L0_m, fabsf(theta_rad) * p->r0_m, contraction, length);
+}
+
 tsa_status_t tsa_kin_length_const_radius(const tsa_kin_params_t *p, float theta_rad, float *length_m)
 {
     float c, len;
     tsa_status_t st;
     if (length_m == 0) return TSA_ERR_NULL;
-    st = tsa_kin_params_check(p);
-    if (st != TSA_OK) return st;
-    if (!finite_f(theta_rad)) return TSA_ERR_NAN;
-    st = contraction_of_x(p->L0_m, fabsf(theta_rad) * p->r0_m, &c, &len);
+    st = const_radius_state(p, theta_rad, &c, &len);
     if (st != TSA_OK) return st;
     *length_m = len;
     return TSA_OK;
@@ -307,10 +313,7 @@ tsa_status_t tsa_kin_lin_tolerance(const tsa_kin_params_t *p, float theta_rad, f
     float c, len;
     tsa_status_t st;
     if (lambda == 0) return TSA_ERR_NULL;
-    st = tsa_kin_params_check(p);
-    if (st != TSA_OK) return st;
-    if (!finite_f(theta_rad)) return TSA_ERR_NAN;
-    st = contraction_of_x(p->L0_m, fabsf(theta_rad) * p->r0_m, &c, &len);
+    st = const_radius_state(p, theta_rad, &c, &len);
     if (st != TSA_OK) return st;
     *lambda = c / p->L0_m;
     return TSA_OK;
