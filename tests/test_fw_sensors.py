@@ -104,24 +104,45 @@ def test_adc0_and_ads1115_follow_the_plants_ground_truth() -> None:
     assert max(angles) - min(angles) > 30.0
 
 
+def _models_between_ticks(link: FwLink) -> tuple[int, dict, int]:
+    """A MODELS sample bracketed by two device ticks: (tick before, models, tick after). MODELS
+    carries no tick, so the sample's own tick is only known to lie in this bracket (its width is
+    however long the host took, in simulated time)."""
+    before = link.status()["tick"]
+    models = get_models(link)
+    return before, models, link.status()["tick"]
+
+
 @pytest.mark.parametrize("tick_us,rate_code", [(1000, 7), (1000, 4), (8000, 5)])
 def test_ads1115_sampled_at_the_configured_rate(tick_us: int, rate_code: int) -> None:
+    """Reads per device tick, counted between two MODELS samples whose ticks are bracketed by
+    status replies: the bounds hold however slowly the host answers (no wall-clock timing)."""
     require_sim()
+    # One read per conversion period, rounded up to whole ticks (docs/firmware.md).
+    period_ticks = max(1, math.ceil(math.ceil(1e6 / ADS_SPS[rate_code]) / tick_us))
     with SimulatedBoard(elf=FW_ELF, channel_plants=RIG_PLANTS) as board:
         link = _rig_link(board, tick_us=tick_us, ads_data_rate=rate_code, telemetry_decimation=10)
         link.wait_sim(0.3)
-        t0, m0 = link.status()["tick"], get_models(link)
+        a0, m0, b0 = _models_between_ticks(link)
         link.telemetry.clear()
-        link.wait_sim(1.0)
-        t1, m1 = link.status()["tick"], get_models(link)
+        # The window grows until the brackets are under 2 % of it (a slow host widens them), so the
+        # bounds below stay tight; at least 1 s of device time, ~120 read periods at the slowest case.
+        min_ticks = max(round(1.0e6 / tick_us), 120 * period_ticks)
+        reads, wanted = 0, min_ticks
+        for _ in range(10):
+            link.wait_sim(max(0.05, (wanted - (link.status()["tick"] - b0)) * tick_us * 1e-6))
+            a1, m1, b1 = _models_between_ticks(link)
+            reads += (m1["ads_samples"] - m0["ads_samples"]) & 0xFFFF  # the counter wraps at 16 bits
+            m0 = m1
+            inner, outer = a1 - b0, b1 - a0  # ticks surely inside / at most covering the sample window
+            if inner >= min_ticks and outer - inner <= 0.02 * inner:
+                break
+            wanted = max(min_ticks, 60 * (outer - inner))
         tel = link.telemetry
         link.close()
-    ticks = t1 - t0
-    reads = (m1["ads_samples"] - m0["ads_samples"]) & 0xFFFF
-    # One read per conversion period, rounded up to whole ticks (docs/firmware.md).
-    period_ticks = max(1, math.ceil(math.ceil(1e6 / ADS_SPS[rate_code]) / tick_us))
+    assert inner >= min_ticks and outer - inner <= 0.02 * inner, (inner, outer)
     # (a read is skipped when the previous transaction still holds the bus: at most a few %)
-    assert 0.95 * ticks / period_ticks - 2 <= reads <= ticks / period_ticks + 2, (reads, ticks, period_ticks)
+    assert 0.95 * inner / period_ticks - 2 <= reads <= outer / period_ticks + 2, (reads, inner, outer, period_ticks)
     assert tel and all(t["length_centi_mm"] != 65535 for t in tel)
 
 
