@@ -127,3 +127,82 @@ def test_bad_turns_are_rejected():
         tp.TcsPlant().run(np.array([1.0, -0.5]))
     with pytest.raises(ValueError, match="finite"):
         tp.TcsPlant().run(np.array([1.0, np.nan]))
+
+
+def twist_cycle(plant: tp.TcsPlant, peak: float) -> tuple[float, float]:
+    """Twist 0 -> peak -> 0: (contraction at the peak, contraction left at 0 turns)."""
+    c_up = plant.run(tp.ramp_turns(0.0, peak, 1.0, 100.0))
+    c_down = plant.run(tp.ramp_turns(peak, 0.0, 1.0, 100.0))
+    return float(c_up[-1]), float(c_down[-1])
+
+
+def test_below_the_minimum_taut_load_untwisting_leaves_a_residual_that_grows_as_the_load_falls():
+    m_min = 0.16
+    loads = [0.05, 0.08, 0.12, 0.15, 0.16, 0.2, 0.8]
+    left, peaks = [], []
+    for m in loads:
+        peak, residual = twist_cycle(tp.TcsPlant(tp.TcsPlantParams(load_kg=m, min_taut_load_kg=m_min)), 30.0)
+        peaks.append(peak)
+        left.append(residual)
+    left_a = np.array(left)
+    # Sufficiently taut (ch. 5.2.1): at and above the minimum the string returns to its initial length.
+    assert np.all(np.abs(left_a[4:]) < 1e-12)
+    # Below it the load pulls back only m / m_min of the straight part's untwisting.
+    expect = [(1.0 - m / m_min) * c for m, c in zip(loads[:4], peaks[:4])]
+    np.testing.assert_allclose(left_a[:4], expect, rtol=1e-9)
+    assert np.all(np.diff(left_a[:5]) < 0) and left_a[3] > 1e-3  # 150 g of 160 g still leaves > 1 mm
+    # Twisting is unchanged by the load's tautness (only the loaded length differs, 0.1 mm at most).
+    assert np.ptp(peaks[:5]) < 1e-4
+
+
+def test_slack_is_taken_up_by_twisting_again_and_does_not_accumulate():
+    plant = tp.TcsPlant(tp.TcsPlantParams(load_kg=0.1, min_taut_load_kg=0.2))
+    first = twist_cycle(plant, 30.0)
+    # Twisting from the slack state: flat until the twisting curve catches up, then the same curve.
+    c = plant.run(tp.ramp_turns(0.0, 30.0, 1.0, 100.0))
+    turns = tp.ramp_turns(0.0, 30.0, 1.0, 100.0)
+    virgin = tp.TcsPlant(tp.TcsPlantParams(load_kg=0.1, min_taut_load_kg=0.2)).run(turns)
+    assert np.all(c >= virgin - 1e-15) and np.all(c[virgin >= first[1]] == virgin[virgin >= first[1]])
+    assert np.ptp(c[virgin < first[1]]) < 1e-15
+    second = (float(c[-1]), float(plant.run(tp.ramp_turns(30.0, 0.0, 1.0, 100.0))[-1]))
+    np.testing.assert_allclose(second, first, rtol=1e-12)
+    # The operator's hand pulls the slack out.
+    plant.release_slack()
+    assert plant.run(np.array([0.0]))[0] == pytest.approx(0.0, abs=1e-15)
+
+
+def test_each_string_draws_its_minimum_taut_load_and_break_margin_from_its_seed():
+    truths = [tp.ground_truth(tp.TcsPlantParams(seed=s)) for s in range(40)]
+    mins = np.array([t.min_taut_load_kg for t in truths])
+    margins = np.array([t.break_margin_turns for t in truths])
+    # ch. 5.2.1: 100 g did not return the 1.3 mm string, 200 g did: the minimum lies in (100, 200] g
+    assert np.all((mins >= 0.110) & (mins <= 0.200)) and np.ptp(mins) > 0.06
+    assert np.all((margins >= 0.2) & (margins <= 0.8)) and np.ptp(margins) > 0.3
+    assert tp.ground_truth(tp.TcsPlantParams(seed=3)).min_taut_load_kg == truths[3].min_taut_load_kg
+    assert tp.ground_truth(tp.TcsPlantParams(seed=3, min_taut_load_kg=0.45)).min_taut_load_kg == 0.45
+    # the new draws come after the geometry: every string keeps the coils it had
+    a = tp.ground_truth(tp.TcsPlantParams(seed=3, min_taut_load_kg=0.45, break_margin_turns=1.0))
+    np.testing.assert_array_equal(a.span_turns, truths[3].span_turns)
+
+
+def test_twisting_past_full_coiling_breaks_the_string_until_reset():
+    p = tp.TcsPlantParams(seed=2)
+    plant = tp.TcsPlant(p)
+    brk = plant.truth.break_turns
+    assert brk == pytest.approx(plant.truth.upper_turns[-1] + plant.truth.break_margin_turns)
+    turns = tp.ramp_turns(0.0, brk + 0.5, 1.0, 200.0)
+    c = plant.run(turns)
+    assert plant.broken
+    intact = turns <= brk
+    assert np.all(c[intact][1:] > 0) and np.all(c[~intact] == -p.break_drop_m)
+    assert c[intact][-1] > 0.09  # fully coiled just before: ~14 coils of ~8 mm plus the twisting
+    assert np.all(plant.run(tp.ramp_turns(brk + 0.5, 0.0, 1.0, 50.0)) == -p.break_drop_m)
+    plant.reset()
+    assert not plant.broken and plant.run(np.array([1.0]))[0] > 0
+
+
+@pytest.mark.parametrize("field,value", [("min_taut_load_kg", -0.1), ("break_margin_turns", float("inf")),
+                                          ("min_taut_range_kg", (0.3, 0.1)), ("break_drop_m", -1.0)])
+def test_bad_string_constants_are_named(field, value):
+    with pytest.raises(ValueError, match=field):
+        tp.TcsPlantParams(**{field: value})

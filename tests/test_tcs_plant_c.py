@@ -17,13 +17,15 @@ DRIVER = r"""
 #include <stdio.h>
 #include "tcs_plant.h"
 
-/* stdin: load n_coils, then n spans, n depths, n lag weights, then a count and that many turns. */
+/* stdin: load n_coils min_taut_load break_margin, then n spans, n depths, n lag weights, then a
+ * count and that many turns. */
 int main(void)
 {
     tcs_plant_params_t p;
     tcs_plant_defaults(&p);
     unsigned n;
-    if (scanf("%lf %u", &p.load_kg, &n) != 2 || n > TCS_PLANT_MAX_COILS) return 2;
+    if (scanf("%lf %u %lf %lf", &p.load_kg, &n, &p.min_taut_load_kg, &p.break_margin_turns) != 4 ||
+        n > TCS_PLANT_MAX_COILS) return 2;
     p.n_coils = n;
     for (unsigned i = 0; i < n; ++i) if (scanf("%lf", &p.span_turns[i]) != 1) return 3;
     for (unsigned i = 0; i < n; ++i) if (scanf("%lf", &p.depth_m[i]) != 1) return 3;
@@ -61,26 +63,45 @@ def driver(tmp_path_factory) -> Path:
     return exe
 
 
-@pytest.mark.parametrize("load,seed", [(0.8, 1), (0.3, 5), (1.1, 9)])
-def test_c_plant_matches_python_plant(driver, load, seed):
-    params = tp.TcsPlantParams(load_kg=load, seed=seed)
-    py = tp.TcsPlant(params)
-    truth = py.truth
-    path = np.concatenate([
-        tp.ramp_turns(0.0, 38.7, 1.2, 150.0), tp.ramp_turns(38.7, 25.0, 1.2, 150.0)[1:],
-        tp.triangle_turns(25.0, [37.0, 34.0], 1.2, 150.0)[1:], tp.ramp_turns(25.0, 41.0, 1.2, 150.0)[1:],
-    ])
-    expect = py.run(path)
-    # The C plant has no load-dependent onset table of its own: pass the same inputs.
-    lines = [f"{load!r} {params.n_coils}",
+def run_c(driver: Path, load: float, params: tp.TcsPlantParams, truth: tp.TcsGroundTruth, path: np.ndarray) -> np.ndarray:
+    # The C plant draws its own geometry (another generator): pass the Python plant's.
+    lines = [f"{load!r} {params.n_coils} {truth.min_taut_load_kg!r} {truth.break_margin_turns!r}",
              " ".join(repr(float(v)) for v in truth.span_turns),
              " ".join(repr(float(v)) for v in truth.depth_m),
              " ".join(repr(float(v)) for v in truth.lag_weight),
              str(path.size), " ".join(repr(float(v)) for v in path)]
     res = subprocess.run([str(driver)], input="\n".join(lines) + "\n", capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
-    got = np.array([float(v) for v in res.stdout.split()])
-    np.testing.assert_allclose(got, expect, rtol=0, atol=1e-11)
+    return np.array([float(v) for v in res.stdout.split()])
+
+
+@pytest.mark.parametrize("load,seed", [(0.8, 1), (0.3, 5), (1.1, 9)])
+def test_c_plant_matches_python_plant(driver, load, seed):
+    params = tp.TcsPlantParams(load_kg=load, seed=seed)
+    py = tp.TcsPlant(params)
+    path = np.concatenate([
+        tp.ramp_turns(0.0, 38.7, 1.2, 150.0), tp.ramp_turns(38.7, 25.0, 1.2, 150.0)[1:],
+        tp.triangle_turns(25.0, [37.0, 34.0], 1.2, 150.0)[1:], tp.ramp_turns(25.0, 41.0, 1.2, 150.0)[1:],
+    ])
+    expect = py.run(path)
+    np.testing.assert_allclose(run_c(driver, load, params, py.truth, path), expect, rtol=0, atol=1e-11)
+
+
+@pytest.mark.parametrize("load,min_taut", [(0.1, 0.19), (0.15, 0.45), (0.3, 0.45)])
+def test_c_plant_matches_python_below_the_minimum_taut_load_and_when_it_breaks(driver, load, min_taut):
+    """Slack (residual contraction after untwisting, taken up on re-twisting) and the break past
+    full coiling, step for step in both plants."""
+    params = tp.TcsPlantParams(load_kg=load, seed=3, min_taut_load_kg=min_taut, break_margin_turns=0.3)
+    py = tp.TcsPlant(params)
+    full = py.truth.full_coiling_turns
+    path = np.concatenate([
+        tp.triangle_turns(0.0, [30.0, 20.0], 2.0, 50.0), tp.ramp_turns(0.0, 36.0, 2.0, 50.0)[1:],
+        tp.ramp_turns(36.0, 10.0, 2.0, 50.0)[1:], tp.ramp_turns(10.0, full + 1.0, 2.0, 50.0)[1:],
+        tp.ramp_turns(full + 1.0, 5.0, 2.0, 50.0)[1:],
+    ])
+    expect = py.run(path)
+    assert py.broken and expect[-1] == -params.break_drop_m
+    np.testing.assert_allclose(run_c(driver, load, params, py.truth, path), expect, rtol=0, atol=1e-11)
 
 
 DRAW = r"""

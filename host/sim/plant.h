@@ -154,6 +154,10 @@ typedef struct {
     double sensor_zero_mm;                /* sensor position of the untwisted string */
     double sensor_V_at_zero, sensor_V_per_mm, sensor_range_mm, sensor_resolution_mm;
     double noise_mm, noise_seed, ads_input, update_turns;
+    /* per string, drawn from the seed when the string is made (settable to override) */
+    double min_taut_load_g, break_margin_turns;
+    double break_drop_mm;
+    double broken;                        /* read-only: 1 once the string broke */
 } tcs_channel_params_t;
 
 typedef struct {

@@ -7,6 +7,9 @@
  * documented simplification: at 1.1 kg it stays below 1.5 % of the stall torque).
  * Length: contraction = tcs_plant_step(turns), quasi-static and rate independent; evaluated
  * whenever the shaft has moved by update_turns since the last evaluation, or has stopped.
+ * Per string (drawn from the seed, settable): the minimum taut load (below it untwisting leaves
+ * slack; a load change stands for the operator's hands and releases the slack) and the break
+ * margin past full coiling (a broken string's load lies on the stop: no tension, no coils).
  * Sensor: SPS-L225-HALS-like linear position sensor, position = sensor_zero_mm + contraction,
  * quantised to sensor_resolution_mm, 0.5-4.5 V over 0-225 mm (ratiometric at 5 V). */
 #include <math.h>
@@ -38,6 +41,19 @@ static void tcs_defaults(tcs_channel_params_t *t) {
     t->noise_seed = 1.0;
     t->ads_input = 0.0;
     t->update_turns = 0.002;
+    t->break_drop_mm = 15.0;
+    t->broken = 0.0;
+    /* min_taut_load_g and break_margin_turns: drawn with the geometry (tcs_draw_string) */
+}
+
+/* The drawn ranges of tsactl.tcs_plant: minimum taut load 110..200 g (ch. 5.2.1: the search from
+ * 100 g in 100 g steps stopped at 200 g for the 1.3 mm string), break 0.2..0.8 turns past full coiling. */
+static void tcs_draw_string(tcs_channel_params_t *t) {
+    tcs_plant_params_t g;
+    tcs_plant_defaults(&g);
+    tcs_plant_draw_string(&g, (uint64_t)t->seed, 0.110, 0.200, 0.2, 0.8);
+    t->min_taut_load_g = g.min_taut_load_kg * 1e3;
+    t->break_margin_turns = g.break_margin_turns;
 }
 
 /* Geometry of the current parameters (drawn from the seed; depth scaled by the load). */
@@ -47,6 +63,9 @@ static int tcs_make_geometry(const tcs_channel_params_t *t, tcs_plant_params_t *
     g->n_coils = (uint32_t)t->n_coils;
     tcs_plant_draw_geometry(g, (uint64_t)t->seed, t->mean_span_turns, t->span_spread, t->mean_depth_mm * 1e-3,
                             t->depth_spread, t->later_lag_fraction, t->lag_spread);
+    g->min_taut_load_kg = t->min_taut_load_g * 1e-3;
+    g->break_margin_turns = t->break_margin_turns;
+    g->break_drop_m = t->break_drop_mm * 1e-3;
     tcs_plant_t probe;
     return tcs_plant_init(&probe, g);
 }
@@ -56,14 +75,21 @@ static double shaft_turns(const plant_tcs_t *p) {
     return turns > 0 ? turns : 0.0; /* untwisting past zero twists the other way: not modelled */
 }
 
+static void tcs_motor_load(plant_tcs_t *p);
+
 static void tcs_evaluate_at(plant_tcs_t *p, double turns) {
+    int was_broken = p->tcs.broken;
     p->contraction_m = tcs_plant_step(&p->tcs, turns);
+    if (p->tcs.broken != was_broken) {
+        p->tp.broken = p->built.broken = 1.0;
+        tcs_motor_load(p); /* the load lies on its stop: no string tension */
+    }
     p->eval_turns = turns;
     p->evaluations++;
     double coils = 0.0;
     for (uint32_t i = 0; i < p->tcs.p.n_coils; i++)
         if (p->tcs.p.depth_m[i] > 0) coils += p->tcs.coil_m[i] / p->tcs.p.depth_m[i];
-    p->coils = coils;
+    p->coils = p->tcs.broken ? 0.0 : coils;
 }
 
 /* Exact evaluation at the shaft's turns (after a jump or a new string). */
@@ -72,9 +98,9 @@ static void tcs_evaluate(plant_tcs_t *p) {
     plant_decimator_reset(&p->decimator, shaft_turns(p));
 }
 
-/* The motor's load: the weight as a constant string tension on the 210 mm string. */
+/* The motor's load: the weight as a constant string tension on the 210 mm string (none once broken). */
 static void tcs_motor_load(plant_tcs_t *p) {
-    p->motor.preload_N = p->tp.load_g * 1e-3 * GRAVITY;
+    p->motor.preload_N = p->tcs.broken ? 0.0 : p->tp.load_g * 1e-3 * GRAVITY;
     p->motor.stiffness_N_per_m = 0.0;
 }
 
@@ -82,6 +108,7 @@ void plant_tcs_init(plant_tcs_t *p) {
     memset(p, 0, sizeof *p);
     plant_motor_tsa_init(&p->motor);
     tcs_defaults(&p->tp);
+    tcs_draw_string(&p->tp);
     p->motor.L0_m = 0.210;
     p->motor.r0_m = 6.4e-4;
     tcs_motor_load(p);
@@ -96,6 +123,8 @@ void plant_tcs_take_shaft(plant_tcs_t *p, double theta_rad, double omega_rad_s) 
     p->motor.theta_rad = theta_rad;
     p->motor.omega_rad_s = omega_rad_s;
     tcs_plant_reset(&p->tcs);
+    p->tp.broken = p->built.broken = 0.0;
+    tcs_motor_load(p);
     tcs_evaluate(p); /* a fresh string twisted to the shaft's turns */
 }
 
@@ -122,6 +151,12 @@ static int tcs_params(void *self, plant_param_t *out, int max) {
         {"noise_seed", &t->noise_seed, 0, 4294967295.0, "seed of the sensor noise"},
         {"ads_input", &t->ads_input, 0, 3, "ADS1115 input of the position sensor (0 = AIN0)"},
         {"update_turns", &t->update_turns, 1e-5, 0.1, "shaft motion between coiling evaluations"},
+        {"min_taut_load_g", &t->min_taut_load_g, 0, 5000,
+         "the string's minimum taut load: below it untwisting leaves slack (drawn from the seed, 110..200 g)"},
+        {"break_margin_turns", &t->break_margin_turns, 0, 1e6,
+         "the string breaks this far past full coiling (drawn from the seed, 0.2..0.8 turns)"},
+        {"break_drop_mm", &t->break_drop_mm, 0, 1000, "a broken string's load falls this far onto the stop"},
+        {"broken", &t->broken, 0, 1, "read-only: 1 once the string broke (a new seed makes a new string)"},
     };
     for (size_t i = 0; i < sizeof table / sizeof table[0] && n < max; i++) out[n++] = table[i];
     return n;
@@ -133,6 +168,14 @@ static int tcs_validate(void *self, char *err, size_t err_len) {
     t->seed = floor(t->seed);
     t->n_coils = floor(t->n_coils);
     t->ads_input = floor(t->ads_input);
+    t->broken = p->built.broken; /* read-only */
+    if (t->seed != p->built.seed) {
+        /* a new string: its own minimum taut load and break point, unless set in the same request */
+        tcs_channel_params_t drawn = *t;
+        tcs_draw_string(&drawn);
+        if (t->min_taut_load_g == p->built.min_taut_load_g) t->min_taut_load_g = drawn.min_taut_load_g;
+        if (t->break_margin_turns == p->built.break_margin_turns) t->break_margin_turns = drawn.break_margin_turns;
+    }
     tcs_motor_load(p);
     if (plant_motor_tsa_check(&p->motor, err, err_len)) return -1;
     if (memcmp(t, &p->built, sizeof *t) == 0) return 0;
@@ -147,20 +190,24 @@ static int tcs_validate(void *self, char *err, size_t err_len) {
     changed.load_g = old.load_g;
     if (memcmp(&changed, &old, sizeof changed) == 0) {
         /* Only the load changed (allowed mid-run): same string, same coils, each coil's length
-         * scaled with its load-dependent depth; onset and transition follow the new load. */
+         * scaled with its load-dependent depth; onset and transition follow the new load. Changing
+         * the weight stands for the operator's hands: any slack is pulled out (tcs_plant_release_slack). */
         tcs_plant_t keep = p->tcs;
         (void)tcs_plant_init(&p->tcs, &g);
         p->tcs.turns = keep.turns;
         p->tcs.peak_coils = keep.peak_coils;
+        p->tcs.broken = keep.broken;
         for (uint32_t i = 0; i < g.n_coils; i++)
             p->tcs.coil_m[i] = keep.p.depth_m[i] > 0 ? keep.coil_m[i] * g.depth_m[i] / keep.p.depth_m[i] : 0.0;
     } else {
         /* A different string: it starts untwisted and is twisted to the shaft's turns. */
         (void)tcs_plant_init(&p->tcs, &g);
+        t->broken = 0.0;
         p->noise_state = (uint64_t)t->noise_seed * 0x9E3779B97F4A7C15ull + 11u;
     }
     p->geometry = g;
     p->built = *t;
+    tcs_motor_load(p);
     tcs_evaluate(p);
     return 0;
 }
@@ -190,7 +237,7 @@ static void tcs_truth(const void *self, double out[PLANT_TRUTH_COUNT]) {
     const plant_tcs_t *p = self;
     plant_motor_tsa_ops.truth(&p->motor, out);
     out[PLANT_TRUTH_CONTRACTION_M] = p->contraction_m;
-    out[PLANT_TRUTH_FORCE_N] = p->tp.load_g * 1e-3 * GRAVITY;
+    out[PLANT_TRUTH_FORCE_N] = p->tcs.broken ? 0.0 : p->tp.load_g * 1e-3 * GRAVITY;
     out[PLANT_TRUTH_LENGTH_MM] = (loaded_length_m(p) - p->contraction_m) * 1e3;
     out[PLANT_TRUTH_COILS] = p->coils;
     out[PLANT_TRUTH_SENSOR_V] = tcs_sensor_V_of(&p->tp, p->tp.sensor_zero_mm + p->contraction_m * 1e3);

@@ -17,6 +17,19 @@ This is deliberately NOT one of the coil models 1-3 of ``tsa/coil.h``:
   point falls with the peak of the cycle). On re-twisting, any excess left from untwisting
   decays over ``retwist_decay_turns``, so twisting stays repeatable;
 * no rate dependence: the state changes with the turn sequence only;
+* minimum taut load (ch. 5.2.1, "sufficiently taut": after a full twist in the normal twisting
+  phase the string returns to its initial length on untwisting "without requiring any additional
+  external force besides the applied payload"): each string has its own minimum, drawn from the
+  seed over 110-200 g (the dissertation's search, +100 g from 100 g, stopped at 200 g for the 1.3 mm
+  string: its minimum lies in (100, 200] g). Below it the load cannot pull the twisted straight part
+  back out: on untwisting the straight part gives back only the fraction m / m_min of its twisting
+  contraction, so a residual contraction (1 - m / m_min) x (the contraction at the reversal) is left
+  at 0 turns, growing as the load falls. Twisting again takes up the slack before it contracts
+  further. At or above the minimum the straight part follows the twisting curve both ways;
+* breaking (ch. 5.3.2: near 100 % coil formation "inducing additional twists at this point would
+  result in the failure of the TCS actuator"): twisted past full coiling (all n_coils formed) by a
+  seeded margin (0.2-0.8 turns), the string breaks: the load drops onto the rig's stop
+  (contraction -break_drop_m) and stays there whatever the motor does, until ``reset``;
 * the sensor (SPS-L225-HALS through the ADS1115): Gaussian noise, then 0.14 mm quantisation.
 
 Contraction is measured from the loaded, untwisted length. Lengths in metres, motor angle in turns.
@@ -60,6 +73,11 @@ class TcsPlantParams:
     noise_m: float = 5e-5
     resolution_m: float = 1.4e-4
     seed: int = 1
+    min_taut_load_kg: float | None = None    # None: drawn from the seed over min_taut_range_kg
+    min_taut_range_kg: tuple[float, float] = (0.110, 0.200)  # 1.3 mm UHMWPE: (100, 200] g (ch. 5.2.1)
+    break_margin_turns: float | None = None  # turns past full coiling that break it; None: drawn
+    break_margin_range_turns: tuple[float, float] = (0.2, 0.8)
+    break_drop_m: float = 0.015              # a broken string's load falls this far onto the stop
 
     def __post_init__(self) -> None:
         checks = {
@@ -71,10 +89,18 @@ class TcsPlantParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and lo <= v <= hi):
                 raise ValueError(f"TcsPlantParams.{name} = {v!r}: allowed range is [{lo}, {hi}]")
-        for name in ("span_spread", "depth_spread", "lag_spread", "noise_m", "resolution_m"):
+        for name in ("span_spread", "depth_spread", "lag_spread", "noise_m", "resolution_m", "break_drop_m"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0.0):
                 raise ValueError(f"TcsPlantParams.{name} = {v!r}: must be a finite value >= 0")
+        for name, hi in (("min_taut_load_kg", 5.0), ("break_margin_turns", 1e6)):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and 0.0 <= v <= hi):
+                raise ValueError(f"TcsPlantParams.{name} = {v!r}: allowed None (drawn from the seed) or [0, {hi}]")
+        for name, hi in (("min_taut_range_kg", 5.0), ("break_margin_range_turns", 1e6)):
+            lo_v, hi_v = getattr(self, name)
+            if not (np.isfinite(lo_v) and np.isfinite(hi_v) and 0.0 <= lo_v <= hi_v <= hi):
+                raise ValueError(f"TcsPlantParams.{name} = {(lo_v, hi_v)!r}: needs 0 <= low <= high <= {hi}")
 
 
 @dataclass
@@ -85,10 +111,21 @@ class TcsGroundTruth:
     span_turns: FloatArray
     depth_m: FloatArray
     lag_weight: FloatArray
+    min_taut_load_kg: float = 0.0  # below this load untwisting leaves a residual contraction
+    break_margin_turns: float = np.inf  # past full coiling by this many turns, the string breaks
 
     @property
     def upper_turns(self) -> FloatArray:
         return self.onset_turns + np.cumsum(self.span_turns)
+
+    @property
+    def full_coiling_turns(self) -> float:
+        """Turns at which the last coil has formed (100 % coil formation)."""
+        return float(self.onset_turns + np.sum(self.span_turns))
+
+    @property
+    def break_turns(self) -> float:
+        return self.full_coiling_turns + self.break_margin_turns
 
 
 def ground_truth(p: TcsPlantParams) -> TcsGroundTruth:
@@ -102,7 +139,19 @@ def ground_truth(p: TcsPlantParams) -> TcsGroundTruth:
     lag_w[0] = 1.0
     lag_w[1:] *= p.later_lag_fraction
     onset = p.coil_onset_turns + p.onset_load_slope_turns_per_kg * (p.load_kg - REFERENCE_LOAD_KG)
-    return TcsGroundTruth(onset, spans, depths, lag_w)
+    # Drawn after the geometry, so that adding them left every string's coils as they were.
+    taut_u, margin_u = rng.uniform(size=2)
+    lo, hi = p.min_taut_range_kg
+    min_taut = lo + (hi - lo) * taut_u if p.min_taut_load_kg is None else p.min_taut_load_kg
+    lo, hi = p.break_margin_range_turns
+    margin = lo + (hi - lo) * margin_u if p.break_margin_turns is None else p.break_margin_turns
+    return TcsGroundTruth(onset, spans, depths, lag_w, float(min_taut), float(margin))
+
+
+def slack_fraction(load_kg: float, min_taut_load_kg: float) -> float:
+    """Share of the straight part's untwisting the load cannot pull back: 1 - m / m_min below the
+    minimum taut load, 0 at or above it."""
+    return max(0.0, 1.0 - load_kg / min_taut_load_kg) if min_taut_load_kg > 0 else 0.0
 
 
 def twisting_contraction(p: TcsPlantParams, turns: FloatArray) -> FloatArray:
@@ -140,10 +189,22 @@ class TcsPlant:
         self.reset()
 
     def reset(self) -> None:
-        """Untwisted, no coils."""
+        """Untwisted, no coils, no slack, not broken (a fresh string of the same seed)."""
         self.turns = 0.0
         self.coil_state = np.zeros(self.params.n_coils)
         self.peak_coils = 0.0  # coils formed at the last reversal (drives the dissipation lag)
+        self.straight_m = 0.0  # contraction of the straight part (above its twisting curve: slack)
+        self.twist_m = 0.0     # the twisting curve's contraction at the last input
+        self.broken = False
+
+    @property
+    def slack(self) -> float:
+        """slack_fraction at this plant's load and minimum taut load."""
+        return slack_fraction(self.params.load_kg, self.truth.min_taut_load_kg)
+
+    def release_slack(self) -> None:
+        """The operator's hand: pulls the straight part back onto its twisting curve."""
+        self.straight_m = self.twist_m
 
     def dissipation_lag_turns(self, coils_formed: float) -> float:
         """b such that the first coil dissipates at the transition point on untwisting."""
@@ -166,9 +227,24 @@ class TcsPlant:
             raise ValueError("turns must be >= 0 (one twist direction; the string starts untwisted)")
         p, t = self.params, self.truth
         up = coil_formation(t, p.snap, turns)
+        twist = twisting_contraction(p, self._background_turns(turns))
+        slack = self.slack
         out = np.empty_like(turns)
         state, prev, peak = self.coil_state, self.turns, self.peak_coils
+        straight, twist_prev = self.straight_m, self.twist_m
+        broken_at = turns.size
         for k, th in enumerate(turns):
+            if self.broken or th > t.break_turns:
+                self.broken = True
+                broken_at = min(broken_at, k)
+                continue
+            if slack <= 0.0:
+                straight = twist[k]
+            elif th >= prev:
+                straight = max(straight, twist[k])  # twisting first takes up the slack
+            else:  # the load pulls back only (1 - slack) of the untwisting
+                straight = max(twist[k], straight - (1.0 - slack) * (twist_prev - twist[k]))
+            twist_prev = twist[k]
             formed = float(np.sum(state / t.depth_m))
             if th >= prev:
                 # Re-twisting: excess left from untwisting decays with the turns inserted.
@@ -181,9 +257,11 @@ class TcsPlant:
                 shifted = coil_formation(t, p.snap, (th + lag)[None, :])[0]
                 state = np.clip(state, up[k], shifted)
             prev = th
-            out[k] = state.sum()
+            out[k] = straight + state.sum()
         self.coil_state, self.turns, self.peak_coils = state, prev, peak
-        return twisting_contraction(p, self._background_turns(turns)) + out
+        self.straight_m, self.twist_m = straight, twist_prev
+        out[broken_at:] = -p.break_drop_m  # the load lies on the stop
+        return out
 
     def measure(self, contraction_m: FloatArray, rng: np.random.Generator) -> FloatArray:
         """What the length sensor reports: noise, then the sensor's resolution."""

@@ -25,6 +25,9 @@ void tcs_plant_defaults(tcs_plant_params_t *p)
     p->transition_per_coil_turns = 0.12;
     p->retwist_decay_turns = 0.15;
     p->depth_load_slope_per_kg = 0.15;
+    p->min_taut_load_kg = 0.155;   /* the middle of tsactl.tcs_plant's drawn range, 110..200 g */
+    p->break_margin_turns = 0.5;   /* the middle of its drawn 0.2..0.8 turns */
+    p->break_drop_m = 0.015;
     p->n_coils = 14;
     for (uint32_t i = 0; i < p->n_coils; ++i) {
         p->span_turns[i] = 0.744;
@@ -70,6 +73,20 @@ void tcs_plant_draw_geometry(tcs_plant_params_t *p, uint64_t seed, double mean_s
     }
 }
 
+void tcs_plant_draw_string(tcs_plant_params_t *p, uint64_t seed, double taut_low_kg, double taut_high_kg,
+                           double margin_low_turns, double margin_high_turns)
+{
+    uint64_t st = seed * 0x9E3779B97F4A7C15ull + 0x5851F42D4C957F2Dull;
+    p->min_taut_load_kg = taut_low_kg + (taut_high_kg - taut_low_kg) * uniform01(&st);
+    p->break_margin_turns = margin_low_turns + (margin_high_turns - margin_low_turns) * uniform01(&st);
+}
+
+double tcs_plant_slack_fraction(const tcs_plant_params_t *p)
+{
+    return p->min_taut_load_kg > 0.0 && p->load_kg < p->min_taut_load_kg ? 1.0 - p->load_kg / p->min_taut_load_kg
+                                                                          : 0.0;
+}
+
 static int in_range(double v, double lo, double hi) { return isfinite(v) && v >= lo && v <= hi; }
 
 int tcs_plant_init(tcs_plant_t *s, const tcs_plant_params_t *p)
@@ -80,6 +97,8 @@ int tcs_plant_init(tcs_plant_t *s, const tcs_plant_params_t *p)
     if (!in_range(p->load_kg, 0.05, 5.0) || !in_range(p->string_length_m, 1e-3, 10.0) ||
         !in_range(p->string_radius_m, 1e-6, 1e-2) || !in_range(p->snap, 0.0, 20.0) ||
         !in_range(p->retwist_decay_turns, 1e-3, 10.0) || !in_range(p->axial_stiffness_N, 1.0, 1e9) ||
+        !in_range(p->min_taut_load_kg, 0.0, 5.0) || !in_range(p->break_margin_turns, 0.0, 1e6) ||
+        !in_range(p->break_drop_m, 0.0, 1.0) ||
         !isfinite(p->coil_onset_turns) || !isfinite(p->radius_swell_exponent) ||
         !isfinite(p->background_twist_fraction) || !isfinite(p->transition_turns_at_reference)) {
         return -1;
@@ -92,6 +111,10 @@ int tcs_plant_init(tcs_plant_t *s, const tcs_plant_params_t *p)
     }
     s->p = *p;
     s->onset_turns = p->coil_onset_turns + p->onset_load_slope_turns_per_kg * (p->load_kg - REFERENCE_LOAD_KG);
+    s->break_turns = s->onset_turns + p->break_margin_turns;
+    for (uint32_t i = 0; i < p->n_coils; ++i) {
+        s->break_turns += p->span_turns[i];
+    }
     tcs_plant_reset(s);
     return 0;
 }
@@ -103,6 +126,16 @@ void tcs_plant_reset(tcs_plant_t *s)
     for (uint32_t i = 0; i < TCS_PLANT_MAX_COILS; ++i) {
         s->coil_m[i] = 0.0;
     }
+    s->straight_m = 0.0;
+    s->twist_m = 0.0;
+    s->broken = 0;
+}
+
+void tcs_plant_release_slack(tcs_plant_t *s)
+{
+    /* both 0: the next step puts the straight part on its twisting curve, in either direction */
+    s->straight_m = 0.0;
+    s->twist_m = 0.0;
 }
 
 double tcs_plant_twisting_contraction(const tcs_plant_params_t *p, double turns)
@@ -143,6 +176,10 @@ double tcs_plant_step(tcs_plant_t *s, double turns)
     if (!(turns >= 0.0) || !isfinite(turns)) {
         turns = s->turns; /* refuse nonsense: hold */
     }
+    if (s->broken || turns > s->break_turns) {
+        s->broken = 1; /* the load lies on the stop, whatever the motor does */
+        return -p->break_drop_m;
+    }
     double formed = 0.0;
     for (uint32_t i = 0; i < p->n_coils; ++i) {
         formed += p->depth_m[i] > 0.0 ? s->coil_m[i] / p->depth_m[i] : 0.0;
@@ -164,11 +201,22 @@ double tcs_plant_step(tcs_plant_t *s, double turns)
         total += s->coil_m[i];
         lower += p->span_turns[i];
     }
+    double bg = turns > s->onset_turns ? s->onset_turns + p->background_twist_fraction * (turns - s->onset_turns)
+                                       : turns;
+    double twist = tcs_plant_twisting_contraction(p, bg);
+    double slack = tcs_plant_slack_fraction(p);
+    if (slack <= 0.0) {
+        s->straight_m = twist;
+    } else if (turns >= s->turns) {
+        s->straight_m = s->straight_m > twist ? s->straight_m : twist; /* twisting takes up the slack first */
+    } else {
+        double pulled = s->straight_m - (1.0 - slack) * (s->twist_m - twist); /* the load pulls back 1 - slack */
+        s->straight_m = pulled > twist ? pulled : twist;
+    }
+    s->twist_m = twist;
     if (turns >= s->turns) {
         s->peak_coils = formed;
     }
     s->turns = turns;
-    double bg = turns > s->onset_turns ? s->onset_turns + p->background_twist_fraction * (turns - s->onset_turns)
-                                       : turns;
-    return tcs_plant_twisting_contraction(p, bg) + total;
+    return s->straight_m + total;
 }
