@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -80,61 +82,110 @@ def test_triangle_falling_amplitude(sim, tmp_path):
     assert np.corrcoef(cols["turns"], cols["contraction_mm"])[0, 1] > 0.9
 
 
-def test_train_two_cycles_then_resume_completes(tmp_path):
+def test_train_interrupted_then_resumed_from_its_state_file(tmp_path):
+    """Ctrl-C in the middle of a 50-cycle training: every completed cycle is in the state file, and
+    the same command continues from there (the count is event-driven: the state file is polled)."""
     state = tmp_path / "train.json"
+    # 200 g: the load the dissertation trained the 1.3 mm string at; every simulated string is taut there
     args = ["experiment", "train", "--sim", "--load-g", "200", "--max-turns", "10", "--rate", "6", "--state", str(state),
             "--json"]
-    r = tsactl(*args, "--cycles", "2")
-    assert r.returncode == 0, r.stderr
-    first = json.loads(r.stdout)
+    proc = subprocess.Popen([*TSACTL, *args, "--cycles", "50"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300  # a hang guard only: the test waits for the file, not for time
+        while time.monotonic() < deadline and proc.poll() is None:
+            if state.is_file() and json.loads(state.read_text() or "{}").get("cycles_done", 0) >= 2:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "run the same command to resume" in err
     saved = json.loads(state.read_text())
-    assert first["cycles_done"] == 2 and first["complete"] and saved["cycles_done"] == 2
-    assert len(saved["peak_contraction_mm"]) == 2
-    r = tsactl(*args, "--cycles", "4")
+    done = saved["cycles_done"]
+    assert 2 <= done < 50 and len(saved["peak_contraction_mm"]) == done == len(saved["return_mm"])
+    r = tsactl(*args, "--cycles", str(done + 2))
     assert r.returncode == 0, r.stderr
     second = json.loads(r.stdout)
-    assert second["resumed_at"] == 2 and second["cycles_done"] == 4 and second["complete"]
+    assert second["resumed_at"] == done and second["cycles_done"] == done + 2 and second["complete"]
     peaks = np.array(second["peak_contraction_mm"])
-    assert peaks.size == 4 and np.all(peaks > 1.0)
+    assert peaks.size == done + 2 and np.all(peaks > 1.0)
     assert np.ptp(peaks) < 0.3  # twisting below the coiling onset is repeatable cycle to cycle
-    assert np.all(np.abs(second["return_mm"]) < 0.3)  # each untwist returns to the initial length
+    assert np.all(np.abs(second["return_mm"]) < 0.3)  # taut: each untwist returns to the initial length
     # a resume with another profile is refused, naming what to do
     r = tsactl("experiment", "train", "--sim", "--max-turns", "12", "--rate", "6", "--state", str(state))
     assert r.returncode == 7 and "resume with those, or --restart" in r.stderr
 
 
-def test_min_load_on_the_simulated_tcs(tmp_path):
-    """The simulated string has no slack model: every load from 50 g returns it to its initial
-    length (docs/simulator.md), so the search stops at its first load."""
-    r = tsactl("experiment", "min-load", "--sim", "--load-g", "800", "--start-g", "300", "--twist-turns", "12",
-               "--rate", "4", "--json")
-    assert r.returncode == 0, r.stderr
-    out = json.loads(r.stdout)
-    assert out["min_load_g"] == 300
-    (trial,) = out["trials"]
-    assert trial["load_g"] == 300 and trial["returned"] and abs(trial["after_mm"] - trial["initial_mm"]) < 0.5
+def test_train_beyond_the_maximum_turns_is_refused(tmp_path):
+    r = tsactl("experiment", "train", "--sim", "--max-turns", "45", "--state", str(tmp_path / "s.json"), "--cycles", "1")
+    assert r.returncode == 7
+    assert "--max-turns 45 is above channel 4's maximum turns limit_max_rev = 40" in r.stderr
 
 
-def test_min_load_search_steps_the_simulator_load():
-    """The search logic with a judge standing in for a slack string (taut from 300 g): the load
-    setter really changes the simulated load, trial after trial, and the lengths are measured."""
+def true_min_taut_load_g(seed: int) -> float:
+    """The simulated string's minimum taut load for a seed (the plant's truth, read from a board
+    of its own)."""
+    with SimulatedBoard(elf=ELF, channel_plants={3: "tcs"}, truth=False, params={3: {"seed": float(seed)}}) as board:
+        return board.plant_params(3)["min_taut_load_g"]
+
+
+def test_min_load_finds_each_strings_minimum_within_one_step():
+    step = 20.0
+    found = {}
+    for seed in (5, 6):
+        truth_g = true_min_taut_load_g(seed)
+        r = tsactl("experiment", "min-load", "--sim", "--string-seed", str(seed), "--start-g", "100", "--step-g",
+                   str(step), "--twist-turns", "30", "--rate", "4", "--json", timeout=400)
+        assert r.returncode == 0, r.stderr
+        out = json.loads(r.stdout)
+        found[seed] = out["min_load_g"]
+        assert abs(found[seed] - truth_g) < step, (seed, found[seed], truth_g)
+        trials = out["trials"]
+        assert [t["load_g"] for t in trials] == [100 + step * k for k in range(len(trials))]
+        # below the minimum the string stayed short by more than the tolerance, at it it came back
+        for t in trials[:-1]:
+            assert not t["returned"] and t["after_mm"] - t["initial_mm"] > 0.5, t
+        assert trials[-1]["returned"] and abs(trials[-1]["after_mm"] - trials[-1]["initial_mm"]) <= 0.5
+    assert found[5] != found[6]  # two strings, two minima (179.7 g and 135.0 g)
+    # a search that ends below the minimum fails, saying so
+    r = tsactl("experiment", "min-load", "--sim", "--string-seed", "5", "--start-g", "100", "--step-g", "20",
+               "--max-g", "120", "--twist-turns", "30", "--rate", "4", timeout=400)
+    assert r.returncode == 1 and "no load up to 120 g kept the string taut" in r.stdout
+
+
+def test_min_load_search_against_the_plants_residual():
+    """The API with the simulator setting the load, on a string whose minimum is set to 450 g: the
+    residual each trial leaves is (1 - m / 450 g) of the twist's contraction (the plant's model,
+    docs/simulator.md), seen through the ADS1115 and the firmware's length telemetry."""
     from tsactl import experiments as ex
     from tsactl.board import Board
 
-    with SimulatedBoard(elf=ELF, channel_plants={3: "tcs"}, tcs_load_g=800, truth_rate_hz=200) as board:
+    with SimulatedBoard(elf=ELF, channel_plants={3: "tcs"}, tcs_load_g=800, truth_rate_hz=200,
+                        params={3: {"min_taut_load_g": 450.0}}) as board:
         with Board.connect(board.url) as link:
             session = ex.TcsSession(link, sim=board)
             seen: list[float] = []
 
-            def judge(grams: float, initial: float, after: float) -> bool:
+            def setter(grams: float) -> None:
+                session.set_load(grams)
                 seen.append(board.plant_params(3)["load_g"])
-                assert np.isfinite(initial) and abs(after - initial) < 0.5
-                return grams >= 300
 
-            result = ex.min_load(session, session.set_load, twist_turns=8, rate_rev_s=4, judge=judge)
-    assert result.load_g == 300
-    assert seen == [100, 200, 300]
-    assert [t.returned for t in result.trials] == [False, False, True]
+            low = ex.min_load(session, setter, start_g=100, step_g=100, max_g=300, twist_turns=20, rate_rev_s=5)
+            peak_mm = float(np.max(board.truth()["contraction_m"][:, 3])) * 1e3
+            high = ex.min_load(session, setter, start_g=400, step_g=100, max_g=800, twist_turns=20, rate_rev_s=5)
+            with pytest.raises(ex.ExperimentError, match="--twist-turns 41 is above channel 4's maximum turns"):
+                ex.min_load(session, setter, twist_turns=41)
+    assert seen == [100, 200, 300, 400, 500]
+    assert low.load_g is None and not any(t.returned for t in low.trials)
+    for t in low.trials + high.trials[:1]:
+        expect = (1.0 - t.load_g / 450.0) * peak_mm
+        assert t.after_mm - t.initial_mm == pytest.approx(expect, abs=0.3), (t, expect)
+    assert high.load_g == 500 and [t.returned for t in high.trials] == [False, True]
 
 
 def test_port_or_sim_is_required():

@@ -41,10 +41,12 @@ FloatArray = NDArray[np.float64]
 
 #: the rig's TCS channel (API numbering 1..4; the simulator's channel 3)
 TCS_CHANNEL = 4
+#: the TCS channel's maximum turns: params/default.toml [channel.4] limit_max_rev (docs/parameters.md)
+TCS_MAX_TURNS = 40.0
 #: controller settings the protocols use on the TCS channel: P + velocity feed-forward so the shaft
 #: follows a 1.2 rev/s ramp closely (kff = nu 2 pi / Km^ of docs/simulator.md), limits over 0..40 turns
 TCS_CHANNEL_PARAMS: dict[str, float] = {"kp_v_per_rev": 8.0, "kff_v_per_rps": 1.9, "limit_min_rev": -5.0,
-                                        "limit_max_rev": 48.0, "setpoint_space": 0}
+                                        "limit_max_rev": TCS_MAX_TURNS, "setpoint_space": 0}
 LOG_COLUMNS = ["time_s", "turns", "contraction_mm", "setpoint_turns", "effort_V"]
 _KNOWN_TLM = {"tick", "setpoint_turns", "measured_turns", "effort_mv", "faults", "frames_ok", "crc_errors",
               "rx_overruns", "duplicates"}
@@ -452,10 +454,21 @@ class TrainState:
         tmp.replace(path)  # atomic: an interrupted write never leaves half a state
 
 
+def check_within_max_turns(session: TcsSession, turns: float, option: str) -> None:
+    """Refuses a protocol peak above the channel's soft limit (the maximum turns: near full coiling
+    the string breaks), naming the limit and where it comes from."""
+    limit = float(session.board.get_params("channel", session.channel)["limit_max_rev"])
+    if turns > limit + 1e-9:
+        raise ExperimentError(f"{option} {turns:g} is above channel {session.channel}'s maximum turns "
+                              f"limit_max_rev = {limit:g} (the parameter file's soft limit, docs/parameters.md); "
+                              f"allowed up to {limit:g}")
+
+
 def train(session: TcsSession, state: TrainState, state_path: Path,
           on_cycle: Callable[[TrainState], None] | None = None, stop: threading.Event | None = None) -> TrainState:
     """Twist/untwist cycles 0 -> max_turns -> 0 until ``cycles_done == cycles_total``; the state
     is saved after each cycle, so a run stopped anywhere resumes at the next cycle."""
+    check_within_max_turns(session, state.max_turns, "--max-turns")
     cycle = triangle_trajectory(0.0, state.max_turns, state.rate_rev_s, 1, channel=session.channel)
     while state.cycles_done < state.cycles_total:
         if stop is not None and stop.is_set():
@@ -495,14 +508,19 @@ ReturnJudge = Callable[[float, float, float], bool]  # (load_g, initial_mm, afte
 def min_load(session: TcsSession, set_load: LoadSetter, *, start_g: float = 100.0, step_g: float = 100.0,
              max_g: float = 2000.0, twist_turns: float = 30.0, rate_rev_s: float = 2.0, tolerance_mm: float = 0.5,
              judge: ReturnJudge | None = None, on_trial: Callable[[MinLoadTrial], None] | None = None) -> MinLoadResult:
-    """The dissertation's search (ch. 5): start at ``start_g``; twist fully in the normal twisting
-    phase (``twist_turns``, below the coiling onset), untwist; if the string is back at its
-    initial length (within ``tolerance_mm``) this load is the minimum, else add ``step_g``.
-    ``set_load`` changes the load (simulator or a prompt); ``judge`` replaces the sensor decision
-    (a prompt on a rig without a length sensor)."""
+    """The dissertation's search (ch. 5.2.1): start at ``start_g``; twist fully in the normal
+    twisting phase (``twist_turns``, below the coiling onset), untwist; if the string is back at
+    its initial length (within ``tolerance_mm``) this load is the minimum, else add ``step_g``.
+    ``result.load_g`` is None when no load up to ``max_g`` returned it. ``set_load`` changes the
+    load (simulator: a load change also stands for the hand that pulls a slack string back, as on
+    the rig; or a prompt); ``judge`` replaces the sensor decision (a prompt on a rig without a
+    length sensor). The initial length is read at each load, after the load change, so the
+    string's elastic stretch under the new weight is not taken for slack."""
     _positive(start_g=start_g, step_g=step_g, twist_turns=twist_turns, rate_rev_s=rate_rev_s)
+    _positive(tolerance_mm=tolerance_mm)
     if not max_g >= start_g:
         raise ExperimentError(f"max load {max_g} g is below the start load {start_g} g")
+    check_within_max_turns(session, twist_turns, "--twist-turns")
     trials: list[MinLoadTrial] = []
     load = start_g
     cycle = triangle_trajectory(0.0, twist_turns, rate_rev_s, 1, channel=session.channel)
