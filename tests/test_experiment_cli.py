@@ -137,7 +137,7 @@ def true_min_taut_load_g(seed: int) -> float:
 def test_min_load_finds_each_strings_minimum_within_one_step():
     step = 20.0
     found = {}
-    for seed in (5, 6):
+    for seed in (2, 4):
         truth_g = true_min_taut_load_g(seed)
         r = tsactl("experiment", "min-load", "--sim", "--string-seed", str(seed), "--start-g", "100", "--step-g",
                    str(step), "--twist-turns", "30", "--rate", "4", "--json", timeout=400)
@@ -151,9 +151,9 @@ def test_min_load_finds_each_strings_minimum_within_one_step():
         for t in trials[:-1]:
             assert not t["returned"] and t["after_mm"] - t["initial_mm"] > 0.5, t
         assert trials[-1]["returned"] and abs(trials[-1]["after_mm"] - trials[-1]["initial_mm"]) <= 0.5
-    assert found[5] != found[6]  # two strings, two minima (179.7 g and 135.0 g)
+    assert found[2] != found[4]  # two strings, two minima (126.7 g and 192.7 g)
     # a search that ends below the minimum fails, saying so
-    r = tsactl("experiment", "min-load", "--sim", "--string-seed", "5", "--start-g", "100", "--step-g", "20",
+    r = tsactl("experiment", "min-load", "--sim", "--string-seed", "4", "--start-g", "100", "--step-g", "20",
                "--max-g", "120", "--twist-turns", "30", "--rate", "4", timeout=400)
     assert r.returncode == 1 and "no load up to 120 g kept the string taut" in r.stdout
 

@@ -142,3 +142,41 @@ def test_c_geometry_is_seeded_and_spread_as_asked(tmp_path):
     assert np.all((spans >= 0.4 * 0.744) & (spans <= 1.8 * 0.744))
     assert 0.05 < np.std(spans) / 0.744 < 0.2 and 0.04 < np.std(depths) / 8.2e-3 < 0.17
     assert lags[0] == 1.0 and np.all(lags[1:] < 0.13)
+
+
+DRAW_STRING = r"""
+#include <stdio.h>
+#include "tcs_plant.h"
+
+int main(void)
+{
+    for (unsigned seed = 0; seed < 200; ++seed) {
+        tcs_plant_params_t p;
+        tcs_plant_defaults(&p);
+        tcs_plant_draw_string(&p, seed, 0.110, 0.200, 0.2, 0.8);
+        printf("%.17g %.17g\n", p.min_taut_load_kg, p.break_margin_turns);
+    }
+    return 0;
+}
+"""
+
+
+def test_c_string_constants_are_uniform_over_their_ranges_and_unrelated_between_seeds(tmp_path):
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    (tmp_path / "s.c").write_text(DRAW_STRING)
+    plants = ROOT / "host" / "sim" / "plants"
+    exe = tmp_path / "s"
+    res = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{plants}", str(tmp_path / "s.c"),
+                          str(plants / "tcs_plant.c"), "-lm", "-o", str(exe)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+    taut, margin = np.array([[float(v) for v in line.split()] for line in out.splitlines()]).T
+    assert np.all((taut >= 0.110) & (taut <= 0.200)) and np.all((margin >= 0.2) & (margin <= 0.8))
+    # uniform: standard deviation (high - low) / sqrt(12), within sampling error of 200 draws
+    assert np.std(taut) == pytest.approx(0.090 / np.sqrt(12), rel=0.15)
+    assert np.std(margin) == pytest.approx(0.6 / np.sqrt(12), rel=0.15)
+    # neighbouring seeds are different strings (a plain xorshift start made seeds 1 and 3 alike)
+    for lag in (1, 2, 3):
+        assert abs(np.corrcoef(taut[:-lag], taut[lag:])[0, 1]) < 0.2
+    assert abs(np.corrcoef(taut, margin)[0, 1]) < 0.2

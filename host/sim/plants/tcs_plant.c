@@ -76,7 +76,13 @@ void tcs_plant_draw_geometry(tcs_plant_params_t *p, uint64_t seed, double mean_s
 void tcs_plant_draw_string(tcs_plant_params_t *p, uint64_t seed, double taut_low_kg, double taut_high_kg,
                            double margin_low_turns, double margin_high_turns)
 {
-    uint64_t st = seed * 0x9E3779B97F4A7C15ull + 0x5851F42D4C957F2Dull;
+    /* splitmix64 of the seed: the first xorshift outputs of nearby seeds are alike (seeds 1 and 3
+     * drew 130.6 g both) */
+    uint64_t st = seed + 0x5851F42D4C957F2Dull;
+    st = (st ^ (st >> 30)) * 0xBF58476D1CE4E5B9ull;
+    st = (st ^ (st >> 27)) * 0x94D049BB133111EBull;
+    st ^= st >> 31;
+    st = st ? st : 1u; /* xorshift needs a non-zero state */
     p->min_taut_load_kg = taut_low_kg + (taut_high_kg - taut_low_kg) * uniform01(&st);
     p->break_margin_turns = margin_low_turns + (margin_high_turns - margin_low_turns) * uniform01(&st);
 }
