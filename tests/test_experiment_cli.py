@@ -145,6 +145,7 @@ def test_min_load_finds_each_strings_minimum_within_one_step():
         out = json.loads(r.stdout)
         found[seed] = out["min_load_g"]
         assert abs(found[seed] - truth_g) < step, (seed, found[seed], truth_g)
+        assert out["simulated_min_taut_load_g"] == pytest.approx(truth_g)  # reported beside the answer
         trials = out["trials"]
         assert [t["load_g"] for t in trials] == [100 + step * k for k in range(len(trials))]
         # below the minimum the string stayed short by more than the tolerance, at it it came back
@@ -156,6 +157,7 @@ def test_min_load_finds_each_strings_minimum_within_one_step():
     r = tsactl("experiment", "min-load", "--sim", "--string-seed", "4", "--start-g", "100", "--step-g", "20",
                "--max-g", "120", "--twist-turns", "30", "--rate", "4", timeout=400)
     assert r.returncode == 1 and "no load up to 120 g kept the string taut" in r.stdout
+    assert "the simulated string's true minimum taut load: 192.7 g" in r.stdout
 
 
 def test_min_load_search_against_the_plants_residual():

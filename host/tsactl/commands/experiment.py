@@ -296,13 +296,19 @@ def min_load_cmd(start_g: float, step_g: float, max_g: float, twist_turns: float
 
         result = min_load(session, setter, start_g=start_g, step_g=step_g, max_g=max_g, twist_turns=twist_turns,
                           rate_rev_s=rate_rev_s, tolerance_mm=tolerance_mm, judge=judge, on_trial=report)
+        # the simulated string's own minimum (the plant's truth), to compare the search with
+        true_g = session.sim.plant_params(session.channel - 1).get("min_taut_load_g") if session.sim else None
     out = {"min_load_g": result.load_g, "trials": [t.__dict__ for t in result.trials]}
+    if true_g is not None:
+        out["simulated_min_taut_load_g"] = true_g
     if as_json:
         click.echo(json.dumps(out, indent=1))
     elif result.load_g is None:
         click.echo(f"no load up to {max_g:g} g kept the string taut")
     else:
         click.echo(f"minimum taut load: {result.load_g:g} g (train at it: tsactl experiment train)")
+    if true_g is not None and not as_json:
+        click.echo(f"(the simulated string's true minimum taut load: {true_g:.1f} g)")
     if result.load_g is None:
         raise SystemExit(1)
 
