@@ -121,6 +121,20 @@ def test_train_interrupted_then_resumed_from_its_state_file(tmp_path):
     assert r.returncode == 7 and "resume with those, or --restart" in r.stderr
 
 
+def test_train_below_the_minimum_taut_load_warns_with_the_plants_residual(tmp_path):
+    """100 g is below every simulated string's minimum (110..200 g): each untwist leaves
+    (1 - 100 g / m_min) of the twist's contraction (docs/simulator.md), and train says so."""
+    truth_g = true_min_taut_load_g(1)
+    r = tsactl("experiment", "train", "--sim", "--load-g", "100", "--max-turns", "10", "--rate", "6", "--cycles", "2",
+               "--state", str(tmp_path / "s.json"), "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    expect = (1.0 - 100.0 / truth_g) * np.array(out["peak_contraction_mm"])
+    np.testing.assert_allclose(out["return_mm"], expect, atol=0.25)  # the sensor's 0.14 mm steps
+    assert min(out["return_mm"]) > 0.5
+    assert "2 of 2 cycles did not return to the initial length" in r.stderr and "min-load" in r.stderr
+
+
 def test_train_beyond_the_maximum_turns_is_refused(tmp_path):
     r = tsactl("experiment", "train", "--sim", "--max-turns", "45", "--state", str(tmp_path / "s.json"), "--cycles", "1")
     assert r.returncode == 7

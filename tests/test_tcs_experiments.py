@@ -54,3 +54,28 @@ def test_experiment_logs_round_trip_through_csv(results, tmp_path):
     back = tcs.read_stroke_log(path)
     np.testing.assert_allclose(back.turns, results.logs["validation"].turns, atol=1e-6)
     np.testing.assert_allclose(back.contraction_m, results.logs["validation"].contraction_m, atol=1e-8)
+
+
+def test_the_dissertations_min_load_search_on_the_plant_finds_each_strings_minimum():
+    """Ch. 5.2.1's procedure written here (from 100 g, twist fully in the normal twisting phase,
+    untwist, accept when back at the initial length, else + step), on the plant model of 20
+    strings: within one step of each string's own minimum, and the dissertation's 100 g steps give
+    its 200 g for the 1.3 mm string."""
+
+    def search(seed: int, step_g: float, twist: float = 30.0, tolerance_m: float = 5e-4) -> float:
+        load = 100.0
+        while load <= 2000.0:
+            plant = tp.TcsPlant(tp.TcsPlantParams(load_kg=load * 1e-3, seed=seed))
+            ideal = tp.run_protocol(plant, 0.0, tp.triangle_turns(0.0, [twist], 2.0, 50.0), 50.0,
+                                    np.random.default_rng(seed))[2]
+            if abs(ideal[-1] - ideal[0]) <= tolerance_m:
+                return load
+            load += step_g
+        raise AssertionError("no load kept the string taut")
+
+    minima = {s: tp.ground_truth(tp.TcsPlantParams(seed=s)).min_taut_load_kg * 1e3 for s in range(20)}
+    found = {s: search(s, 20.0) for s in minima}
+    for s, m in minima.items():
+        assert abs(found[s] - m) < 20.0, (s, found[s], m)
+    assert len(set(found.values())) >= 3  # different strings, different answers
+    assert {search(s, 100.0) for s in range(5)} == {200.0}

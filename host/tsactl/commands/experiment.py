@@ -194,6 +194,10 @@ def triangle_cmd(low: float, high: float, rate_rev_s: float, cycles: int, mode: 
     _record(kw, traj, "triangle", log, as_json)
 
 
+#: train: a cycle leaving more than this after untwisting means a slack string (min-load's tolerance)
+SLACK_WARNING_MM = 0.5
+
+
 @experiment.command("train")
 @click.option("--cycles", type=click.IntRange(1, 10000), default=50, show_default=True,
               help="Twist/untwist cycles in all (ch. 5: about 50).")
@@ -250,6 +254,11 @@ def train_cmd(cycles: int, max_turns: float, rate_rev_s: float, state_path: Path
         if state.peak_contraction_mm:
             click.echo(f"last cycle: peak contraction {state.peak_contraction_mm[-1]:.2f} mm, "
                        f"{state.return_mm[-1]:.2f} mm left after untwisting")
+    slack = [r for r in state.return_mm if abs(r) > SLACK_WARNING_MM]
+    if slack:  # ch. 5.2.1: training needs a sufficiently taut string
+        click.echo(f"warning: {len(slack)} of {len(state.return_mm)} cycles did not return to the initial length "
+                   f"(up to {max(slack, key=abs):.2f} mm left after untwisting, more than {SLACK_WARNING_MM} mm): the "
+                   "load is below the string's minimum taut load; find it with tsactl experiment min-load", err=True)
     if stop.is_set():
         click.echo(f"interrupted: {state.cycles_done} cycles done; run the same command to resume", err=True)
         raise SystemExit(130)
