@@ -3,6 +3,7 @@
 
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 _Static_assert(sizeof(((tsa_coil_model_t *)0)->theta_upper_turns) == 4 * TSA_COIL_MAX_COILS, "coil arrays");
 _Static_assert(sizeof(((tsa_coil_model_t *)0)->g_coef) == 4 * TSA_COIL_MAX_COILS * TSA_COIL_MAX_ORDER, "coef");
@@ -792,21 +793,29 @@ static uint32_t coil_bits(float x)
     return v.u;
 }
 
-/* Segment of c (bits of a contraction >= 0 inside the table): the hint's segment or one of
- * its neighbours when c lies there (a setpoint moves little per tick), else binary search. */
-static uint8_t coil_lut_segment(const float *bp, uint8_t n, uint32_t c, uint8_t hint)
+/* The lookup is what the device runs every tick, so its integer part is kept small (the float
+ * multiply-add is ~240 of its cycles on the AVR): float compares are integer compares of the bit
+ * patterns (valid for floats >= +0); a contraction inside the hint's segment needs no range check
+ * nor search, and the search is a separate function (few registers to save on the common path). */
+#define COIL_LUT_OUTSIDE 0xFFu
+
+/* Segment of c (bits of a contraction >= +0) outside the hint's segment: the hint's neighbours
+ * (a setpoint moves little per tick), else a binary search; COIL_LUT_OUTSIDE beyond the table.
+ * n_hint = n_points << 8 | hint (three register arguments on the AVR). */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static uint8_t coil_lut_search(const float *bp, uint32_t c, uint16_t n_hint)
 {
-    if (hint + 1 < n) {
-        if (c >= coil_bits(bp[hint])) {
-            if (c <= coil_bits(bp[hint + 1])) {
-                return hint;
-            }
-            if (hint + 2 < n && c <= coil_bits(bp[hint + 2])) {
-                return (uint8_t)(hint + 1);
-            }
-        } else if (hint > 0 && c >= coil_bits(bp[hint - 1])) {
-            return (uint8_t)(hint - 1);
-        }
+    uint8_t n = (uint8_t)(n_hint >> 8), hint = (uint8_t)n_hint;
+    if (c < coil_bits(bp[0]) || c > coil_bits(bp[n - 1])) {
+        return COIL_LUT_OUTSIDE;
+    }
+    if (hint + 2u < n && c >= coil_bits(bp[hint + 1]) && c <= coil_bits(bp[hint + 2])) {
+        return (uint8_t)(hint + 1);
+    }
+    if (hint > 0 && hint < n && c >= coil_bits(bp[hint - 1]) && c <= coil_bits(bp[hint])) {
+        return (uint8_t)(hint - 1);
     }
     uint8_t lo = 0, hi = (uint8_t)(n - 1);
     while ((uint8_t)(hi - lo) > 1) {
@@ -826,32 +835,49 @@ tsa_status_t tsa_coil_lut_turns_from(const tsa_coil_lut_t *lut, float contractio
     if (lut == NULL || turns == NULL || segment == NULL) {
         return TSA_ERR_NULL;
     }
-    /* Integer work on the device: float compares are library calls on the AVR. */
     uint32_t c = coil_bits(contraction_m);
-    if ((c & 0x7F800000ul) == 0x7F800000ul) {
+    if (((uint16_t)(c >> 16) & 0x7F80u) == 0x7F80u) {
         return TSA_ERR_NAN;
     }
-    if (c == 0x80000000ul) {
+    if ((c & 0x80000000ul) != 0) {
+        if (c != 0x80000000ul) {
+            return TSA_ERR_RANGE; /* negative */
+        }
         c = 0; /* -0 is 0 */
     }
     uint8_t n = lut->n_points;
-    if (n < 2 || n > TSA_COIL_LUT_MAX_POINTS) {
+    if ((uint8_t)(n - 2u) > TSA_COIL_LUT_MAX_POINTS - 2u) {
         return TSA_ERR_STATE;
     }
-    const float *bp = lut->contraction_m;
-    if ((c & 0x80000000ul) != 0 || c < coil_bits(bp[0]) || c > coil_bits(bp[n - 1])) {
-        return TSA_ERR_RANGE;
+    uint8_t k = *segment;
+    uint8_t found = 0;
+    if (k + 1u < n) {
+        const float *bp = &lut->contraction_m[k];
+        if (c >= coil_bits(bp[0])) {
+            if (c <= coil_bits(bp[1])) {
+                found = 1;
+            } else if (k + 2u < n && c <= coil_bits(bp[2])) {
+                ++k; /* the next segment: a sweep crossing a breakpoint */
+                found = 1;
+            }
+        }
     }
-    uint8_t k = coil_lut_segment(bp, n, c, *segment);
+    if (!found) {
+        k = coil_lut_search(lut->contraction_m, c, (uint16_t)((uint16_t)n << 8 | k));
+        if (k == COIL_LUT_OUTSIDE) {
+            return TSA_ERR_RANGE;
+        }
+    }
+    *segment = k;
+    memcpy(&contraction_m, &c, sizeof c); /* -0 made +0; one copy of the value lives on */
     float t = lut->intercept_turns[k] + lut->slope_turns_per_m[k] * contraction_m;
-    /* Rounding must never carry the result past the table's turn range. */
+    /* Rounding must never carry the result past the table's turn range (turns >= +0). */
     uint32_t tb = coil_bits(t);
-    if ((tb & 0x80000000ul) != 0 || tb < coil_bits(lut->turns_first)) {
+    if (tb < coil_bits(lut->turns_first) || (tb & 0x80000000ul) != 0) {
         t = lut->turns_first;
     } else if (tb > coil_bits(lut->turns_last)) {
         t = lut->turns_last;
     }
-    *segment = k;
     *turns = t;
     return TSA_OK;
 }
