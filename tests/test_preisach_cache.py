@@ -1,7 +1,8 @@
 """The values the state caches per extremum (prefix outputs, cells, fractions, diagonal terms,
 the floor output) equal fresh evaluations after random histories, stack-overflow merges
 included. References: the per-cell geometry (tsa_preisach_output_per_cell, no Everett table,
-no cache) on the prefix stacks, and numpy for the cell locations."""
+no cache) on the prefix stacks, and numpy for the cell locations. The caches are fixed point
+(tsa/preisach.h): counts scaled by the table's count_value, fractions f / 65535."""
 
 from __future__ import annotations
 
@@ -53,6 +54,9 @@ def test_cached_values_equal_fresh_evaluation(levels: int, m: int, case: int) ->
     span = abs(model.output_at_max() - op.output)
     tol = 2e-5 * span
     diag = model.density[np.arange(1, levels + 1) * (np.arange(1, levels + 1) + 1) // 2 - 1] * 0.5 * model.edge**2
+    one = float(lib.TSA_PREISACH_FRACTION_ONE)
+    per_count, bias = float(op._table.count_value), float(op._table.bias)
+    assert per_count * (1.0 if case == CASE_INCREASING else -1.0) > 0.0  # rho, mu >= 0 in counts
     recomputed = ffi.new("float *")
     checked_merge = False
     for i, x in enumerate(_history(rng, 900)):
@@ -66,16 +70,17 @@ def test_cached_values_equal_fresh_evaluation(levels: int, m: int, case: int) ->
         checked_merge = checked_merge or op.merges > 0
         ext = op.extrema
         for j in range(1, n + 1):
-            assert float(st.outputs[j - 1]) == pytest.approx(_prefix_output(op, ext[:j]), abs=tol), (i, j)
+            assert bias + int(st.outputs[j - 1]) * per_count == pytest.approx(_prefix_output(op, ext[:j]), abs=tol), (i, j)
         pos = (np.array(ext, dtype=np.float64) - model.i_lo) / model.edge
         cells = np.array([int(st.cells[j]) for j in range(n)])
-        fracs = np.array([float(st.fractions[j]) for j in range(n)])
-        np.testing.assert_allclose(cells + fracs, pos, rtol=0, atol=1e-5)
+        fracs = np.array([int(st.fractions[j]) for j in range(n)]) / one
+        # rounded to a step, from a float32 position (levels * 65535 steps: a few ulp)
+        np.testing.assert_allclose(cells + fracs, pos, rtol=0, atol=0.5 / one + levels * 2.0**-21)
         assert np.all((fracs >= 0.0) & (fracs <= 1.0)) and np.all(cells < levels)
-        corr = np.array([float(st.corrections[j]) for j in range(n)])
+        corr = np.array([int(st.corrections[j]) for j in range(n)]) * per_count
         np.testing.assert_allclose(corr, diag[cells] * fracs * (fracs - 1.0), rtol=0, atol=1e-6 * np.abs(diag).max())
         # floor: the output after falling from e_1 to i_min
-        assert float(st.floor_output) == pytest.approx(_prefix_output(op, [ext[0], model.i_min]), abs=tol)
+        assert bias + int(st.floor_output) * per_count == pytest.approx(_prefix_output(op, [ext[0], model.i_min]), abs=tol)
     assert checked_merge and op.merges > 0
 
 

@@ -4,7 +4,10 @@ A C driver (below) builds random sign-definite models at every L up to the maxim
 update / output / inverse / Algorithm 1 / per-cell reference with random inputs, including the
 range ends, equal repeats and stack overflow. It fails on any sanitizer report, on an exact
 inverse that misses a reachable target, or on a table output that disagrees with the per-cell
-reference.
+reference. Both comparisons allow the operator's fixed-point input resolution (l / 65535,
+tsa/preisach.h) on top of 1e-5 (3e-5) of the span: for the forward, its bound from the
+densities; for the inverse, half the output change of one resolution step at the found input
+(measured by applying the neighbouring steps). Both are far below 1e-5 of the span at L >= 15.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ int main(void)
     int levels, trial, k, failures = 0, full_checks = 0, merged = 0;
     for (levels = 1; levels <= TSA_PREISACH_MAX_LEVELS; ++levels) {
         for (trial = 0; trial < 3; ++trial) {
-            float top, bottom, span, y, yc, v;
+            float top, bottom, span, y, yc, v, max_density = 0.0f, forward_allowance;
             uint16_t ev;
             int cells = levels * (levels + 1) / 2;
             p.levels = (uint8_t)levels;
@@ -46,11 +49,14 @@ int main(void)
             for (k = 0; k < cells; ++k) {
                 float d = urand() < 0.2f ? 0.0f : urand();
                 p.density[k] = p.sign_case == TSA_PREISACH_CASE_DECREASING ? -d : d;
+                if (d > max_density) max_density = d;
             }
             if (tsa_preisach_table_init(&t, &p) != TSA_OK || tsa_preisach_state_init(&s, &t) != TSA_OK) return 10;
             tsa_preisach_step(&s, &t, p.i_max, &top);
             tsa_preisach_step(&s, &t, p.i_min, &bottom);
             span = fabsf(top - bottom) + 1e-6f;
+            /* each extremum off by half a step; sensitivities add up to 4 max|d| (i_max - i_lo) */
+            forward_allowance = 4.0f * max_density * (t.i_max - t.i_lo) * 0.5f * t.fraction_edge;
             cfg.step = 0.4f * t.edge; cfg.step_tolerance = 0.01f * t.edge;
             cfg.output_tolerance = 1e-3f * span; cfg.max_steps = 400;
             for (k = 0; k < 400; ++k) {
@@ -62,7 +68,7 @@ int main(void)
                 if (tsa_preisach_step(&s, &t, u, &y) != TSA_OK) return 11;
                 if (tsa_preisach_step(&s, &t, u, &y) != TSA_OK) return 12; /* repeat */
                 if (tsa_preisach_output_per_cell(&p, &s, &yc) != TSA_OK) return 13;
-                if (fabsf(y - yc) > 3e-5f * span + 1e-5f) { printf("table %g vs cell %g at L=%d\n", y, yc, levels); failures++; }
+                if (fabsf(y - yc) > 3e-5f * span + 1e-5f + forward_allowance) { printf("table %g vs cell %g at L=%d\n", y, yc, levels); failures++; }
                 {
                     float target = bottom + (top - bottom) * (urand() * 1.2f - 0.1f);
                     int st = tsa_preisach_inverse(&t, &s, target, &v);
@@ -75,7 +81,17 @@ int main(void)
                     {
                         tsa_preisach_state_t applied = s; /* the nested phase keeps its stack */
                         if (tsa_preisach_step(&applied, &t, v, &y) != TSA_OK) return 16;
+                        float resolution = 0.0f;
                         if (st == TSA_OK && fabsf(y - target) > 1e-5f * span + 1e-6f) {
+                            /* half the output change of one input step either side of v */
+                            float y_lo = y, y_hi = y;
+                            tsa_preisach_state_t probe = s;
+                            if (v - t.fraction_edge >= p.i_min && tsa_preisach_step(&probe, &t, v - t.fraction_edge, &y_lo) != TSA_OK) return 17;
+                            probe = s;
+                            if (v + t.fraction_edge <= p.i_max && tsa_preisach_step(&probe, &t, v + t.fraction_edge, &y_hi) != TSA_OK) return 18;
+                            resolution = 0.5f * fmaxf(fabsf(y_hi - y), fabsf(y - y_lo));
+                        }
+                        if (st == TSA_OK && fabsf(y - target) > 1e-5f * span + 1e-6f + resolution) {
                             printf("inverse missed %g by %g at L=%d depth %d\n", target, y - target, levels, s.count);
                             failures++;
                         }

@@ -1,4 +1,5 @@
-/* Expanded Preisach operator; see tsa/preisach.h for the model, the state and the table. */
+/* Expanded Preisach operator; see tsa/preisach.h for the model, the state and the table, and
+ * docs/hysteresis.md for the fixed point and the exact inverse. */
 #include "tsa/preisach.h"
 
 #include <math.h>
@@ -9,28 +10,38 @@ _Static_assert(TSA_PREISACH_MAX_CELLS == TSA_PREISACH_MAX_LEVELS * (TSA_PREISACH
                "TSA_PREISACH_MAX_CELLS must be L_max (L_max + 1) / 2");
 _Static_assert(sizeof(((tsa_preisach_params_t *)0)->density) == TSA_PREISACH_MAX_CELLS * sizeof(float),
                "density[] literal size must equal TSA_PREISACH_MAX_CELLS");
-_Static_assert(sizeof(((tsa_preisach_table_t *)0)->everett) == TSA_PREISACH_MAX_CELLS * sizeof(float),
+_Static_assert(sizeof(((tsa_preisach_table_t *)0)->everett) == TSA_PREISACH_MAX_CELLS * sizeof(int32_t),
                "everett[] literal size must equal TSA_PREISACH_MAX_CELLS");
 _Static_assert(sizeof(((tsa_preisach_state_t *)0)->extrema) == TSA_PREISACH_MAX_EXTREMA * sizeof(float),
                "extrema[] literal size must equal TSA_PREISACH_MAX_EXTREMA");
-_Static_assert(sizeof(((tsa_preisach_state_t *)0)->outputs) == TSA_PREISACH_MAX_EXTREMA * sizeof(float) &&
-                   sizeof(((tsa_preisach_state_t *)0)->fractions) == TSA_PREISACH_MAX_EXTREMA * sizeof(float) &&
-                   sizeof(((tsa_preisach_state_t *)0)->corrections) == TSA_PREISACH_MAX_EXTREMA * sizeof(float) &&
+_Static_assert(sizeof(((tsa_preisach_state_t *)0)->outputs) == TSA_PREISACH_MAX_EXTREMA * sizeof(int32_t) &&
+                   sizeof(((tsa_preisach_state_t *)0)->fractions) == TSA_PREISACH_MAX_EXTREMA * sizeof(uint16_t) &&
+                   sizeof(((tsa_preisach_state_t *)0)->corrections) == TSA_PREISACH_MAX_EXTREMA * sizeof(int32_t) &&
                    sizeof(((tsa_preisach_state_t *)0)->cells) == TSA_PREISACH_MAX_EXTREMA,
                "per-extremum cache literal sizes must equal TSA_PREISACH_MAX_EXTREMA");
 _Static_assert(sizeof(((tsa_preisach_table_t *)0)->node_inputs) == (TSA_PREISACH_MAX_LEVELS + 1) * sizeof(float),
                "node_inputs[] literal size must equal TSA_PREISACH_MAX_LEVELS + 1");
+_Static_assert(TSA_PREISACH_FRACTION_ONE == 65535L && (long)TSA_PREISACH_MAX_LEVELS * 65536L < 16777216L,
+               "plane positions must be exact in a float");
+
+#define FRAC_BITS 16
+#define FRAC_TOP 65535u /* fraction 1: a position is cell c, fraction f = c + f / 65535 */
+/* The sum of |cell masses| in counts: Everett values, prefix outputs and their doubled
+ * differences stay below 2^31 (|F| <= M, |U - bias| <= M, the inverse's targets <= 1.5 * 2^30). */
+#define COUNT_FULL_SCALE 536870912.0f /* 2^29 */
+#define COUNT_LIMIT 1073741824L       /* 2^30: desired outputs are clamped here before conversion */
 
 /* The hot helpers must inline (-Os would call them: ~20 cycles a call on the AVR). */
 #if defined(__GNUC__)
 #define HOT_INLINE static inline __attribute__((always_inline))
+#define NO_INLINE static __attribute__((noinline))
 #else
 #define HOT_INLINE static inline
+#define NO_INLINE static
 #endif
 
-/* Float bit tricks, because soft floats are slow on the AVR (compare ~50 cycles, multiply
- * ~150): the biased exponent (255: inf or NaN), exact scaling by powers of two through the
- * exponent field, and an integer key that orders floats like their values (for compares). */
+/* Float bits: the biased exponent (255: inf or NaN) and an integer key that orders floats like
+ * their values (soft-float compares are library calls on the AVR). */
 HOT_INLINE uint8_t exponent_of(float x)
 {
     uint32_t b;
@@ -39,34 +50,6 @@ HOT_INLINE uint8_t exponent_of(float x)
 }
 
 static int is_finite(float x) { return exponent_of(x) != 0xFFu; }
-
-HOT_INLINE float exponent_add(float x, uint32_t delta, int up)
-{
-    uint32_t b;
-    memcpy(&b, &x, sizeof b);
-    b = up ? b + delta : b - delta;
-    memcpy(&x, &b, sizeof x);
-    return x;
-}
-
-/* 2x, 4x, x/2, exact while normal and away from overflow (else the multiply). */
-HOT_INLINE float twice(float x)
-{
-    uint8_t e = exponent_of(x);
-    return (e > 2u && e < 250u) ? exponent_add(x, 0x00800000UL, 1) : 2.0f * x;
-}
-
-HOT_INLINE float four_times(float x)
-{
-    uint8_t e = exponent_of(x);
-    return (e > 2u && e < 250u) ? exponent_add(x, 0x01000000UL, 1) : 4.0f * x;
-}
-
-HOT_INLINE float half(float x)
-{
-    uint8_t e = exponent_of(x);
-    return (e > 2u && e < 250u) ? exponent_add(x, 0x00800000UL, 0) : 0.5f * x;
-}
 
 /* a < b exactly when order_key(a) < order_key(b), a == b when the keys are equal (-0 = +0),
  * for non-NaN a, b: the sign-magnitude bits as a two's complement integer. */
@@ -78,9 +61,43 @@ HOT_INLINE int32_t order_key(float x)
     return b;
 }
 
-#define KEY_ONE 0x3F800000L /* order_key(1.0f) */
+/* d f / 65535 to within a count, for |d| < 2^30 and a fraction 0 <= f <= 65535: x = d f / 2^16
+ * (rounded) from two 16 x 16-bit products (the AVR multiplies 8 x 8 bits in hardware; a 32 x
+ * 32-bit product is a ~90-cycle library call), then x + x / 2^16 (65536 / 65535 = 1 + 2^-16 +
+ * ...), so that f = 65535 gives d itself: the top of a cell is exact. */
+HOT_INLINE int32_t mul_frac(int32_t d, uint16_t f)
+{
+    int16_t hi = (int16_t)(d >> 16);
+    uint16_t lo = (uint16_t)d, ff = f;
+    int32_t high;
+    uint32_t low;
+#if defined(__AVR__) && defined(__GNUC__)
+    /* 16-bit operands as such (else gcc widens them and calls the 32 x 32-bit multiply) */
+    __asm__("" : "+r"(hi), "+r"(lo), "+r"(ff));
+#endif
+    high = (int32_t)hi * (int32_t)ff;
+    low = (uint32_t)lo * ff;
+    high += (int32_t)((low + (1UL << (FRAC_BITS - 1))) >> FRAC_BITS);
+    return high + (int32_t)((high + (int32_t)(1L << (FRAC_BITS - 1))) >> FRAC_BITS);
+}
+
+/* (1 - f) a + f b with a fraction f / 65535. */
+HOT_INLINE int32_t lerp_counts(int32_t a, int32_t b, uint16_t f) { return a + mul_frac(b - a, f); }
+
 
 static uint16_t cell_count(uint8_t levels) { return (uint16_t)((uint16_t)levels * (levels + 1u) / 2u); }
+
+HOT_INLINE unsigned row_start(int r) { return (unsigned)((uint16_t)((uint8_t)r * (uint8_t)(r - 1)) >> 1); }
+
+/* Node value F(i_lo + r l, i_lo + c l) in counts; zero on and above the diagonal. */
+HOT_INLINE int32_t node(const tsa_preisach_table_t *t, int r, int c)
+{
+    if (c >= r) return 0;
+    return t->everett[row_start(r) + (unsigned)c];
+}
+
+/* Mass of diagonal cell r (0-based): F(i_lo + (r+1) l, i_lo + r l). */
+HOT_INLINE int32_t diag_mass(const tsa_preisach_table_t *t, int r) { return t->everett[row_start(r + 1) + (unsigned)r]; }
 
 tsa_status_t tsa_preisach_geometry(const tsa_preisach_params_t *params, float *i_lo, float *edge)
 {
@@ -95,23 +112,12 @@ tsa_status_t tsa_preisach_geometry(const tsa_preisach_params_t *params, float *i
     return TSA_OK;
 }
 
-/* Node value F(i_lo + r l, i_lo + c l); zero on and above the diagonal. */
-HOT_INLINE float node(const tsa_preisach_table_t *t, int r, int c)
-{
-    if (c >= r) return 0.0f;
-    return t->everett[(unsigned)r * (unsigned)(r - 1) / 2u + (unsigned)c];
-}
-
-/* Mass of diagonal cell r (0-based): F(i_lo + (r+1) l, i_lo + r l). */
-HOT_INLINE float diag_mass(const tsa_preisach_table_t *t, int r) { return node(t, r + 1, r); }
-
 tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_preisach_params_t *params)
 {
-    float i_lo, edge;
+    float i_lo, edge, area_full, area_diag, mass_sum = 0.0f, per_count;
     tsa_status_t st;
     int r, c;
     int levels, m;
-    float area_full, area_diag;
     if (table == NULL || params == NULL) return TSA_ERR_NULL;
     table->ready = 0;
     st = tsa_preisach_geometry(params, &i_lo, &edge);
@@ -121,6 +127,8 @@ tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_prei
     if (!is_finite(params->bias)) return TSA_ERR_NAN;
     levels = params->levels;
     m = params->expanded_columns;
+    area_full = edge * edge;
+    area_diag = 0.5f * area_full;
     for (r = 1; r <= levels; ++r) {
         for (c = 1; c <= r; ++c) {
             float d = params->density[(unsigned)r * (unsigned)(r - 1) / 2u + (unsigned)(c - 1)];
@@ -129,8 +137,10 @@ tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_prei
                 if (params->sign_case == TSA_PREISACH_CASE_INCREASING && d < 0.0f) return TSA_ERR_PARAM;
                 if (params->sign_case == TSA_PREISACH_CASE_DECREASING && d > 0.0f) return TSA_ERR_PARAM;
             }
+            mass_sum += fabsf(d) * ((c == r) ? area_diag : area_full);
         }
     }
+    if (!is_finite(mass_sum)) return TSA_ERR_PARAM; /* masses beyond the float range */
     table->levels = params->levels;
     table->expanded_columns = params->expanded_columns;
     table->sign_case = params->sign_case;
@@ -138,19 +148,25 @@ tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_prei
     table->i_min = params->i_min;
     table->i_max = params->i_max;
     table->edge = edge;
-    table->inv_edge = 1.0f / edge;
+    table->position_scale = (float)TSA_PREISACH_FRACTION_ONE / edge;
+    table->fraction_edge = edge / (float)TSA_PREISACH_FRACTION_ONE;
     table->bias = params->bias;
-    area_full = edge * edge;
-    area_diag = 0.5f * area_full;
+    /* Counts: M = 2^29, signed by the case (rho and mu >= 0 in counts); a zero plane keeps 1. */
+    per_count = (mass_sum > 0.0f) ? mass_sum / COUNT_FULL_SCALE : 1.0f;
+    if (params->sign_case == TSA_PREISACH_CASE_DECREASING) per_count = -per_count;
+    table->count_value = per_count;
+    table->counts_per_output = 1.0f / per_count;
     /* Triangle [c, r] = triangle [c, r-1] + triangle [c+1, r] - triangle [c+1, r-1] + cell (r, c+1)
-     * (1-based cell row r, column c+1). Built by increasing r, decreasing c. */
+     * (1-based cell row r, column c+1), exact in integers from the rounded cell masses. Built by
+     * increasing r, decreasing c. */
     for (r = 1; r <= levels; ++r) {
         for (c = r - 1; c >= 0; --c) {
             float d = params->density[(unsigned)r * (unsigned)(r - 1) / 2u + (unsigned)c];
-            float cell = d * ((c + 1 == r) ? area_diag : area_full);
-            float v = node(table, r - 1, c) + cell - node(table, r - 1, c + 1);
-            if (c + 1 < r) v += table->everett[(unsigned)r * (unsigned)(r - 1) / 2u + (unsigned)(c + 1)];
-            table->everett[(unsigned)r * (unsigned)(r - 1) / 2u + (unsigned)c] = v;
+            float cell = d * ((c + 1 == r) ? area_diag : area_full) * table->counts_per_output;
+            int32_t v = (int32_t)(cell + (cell < 0.0f ? -0.5f : 0.5f));
+            v += node(table, r - 1, c) - node(table, r - 1, c + 1);
+            if (c + 1 < r) v += table->everett[row_start(r) + (unsigned)(c + 1)];
+            table->everett[row_start(r) + (unsigned)c] = v;
         }
     }
     table->total = node(table, levels, 0);
@@ -161,35 +177,71 @@ tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_prei
     return TSA_OK;
 }
 
-/* Cell index and fraction of a plane coordinate. */
-static void locate(const tsa_preisach_table_t *t, float x, int *cell, float *frac)
+/* Cell and fraction (f / 65535) of a plane coordinate in [i_lo, i_max], rounded to the nearest
+ * step; i_max is the top of the last cell. */
+static void locate(const tsa_preisach_table_t *t, float x, uint8_t *cell, uint16_t *frac)
 {
-    float u = (x - t->i_lo) * t->inv_edge;
-    int k;
-    if (order_key(u) < 0) u = 0.0f;
-    k = (int)u;
-    if (k >= (int)t->levels) k = (int)t->levels - 1;
-    *cell = k;
-    *frac = u - (float)k;
-    if (order_key(*frac) > KEY_ONE) *frac = 1.0f;
+    uint32_t u = 0, top = (uint32_t)t->levels * FRAC_TOP;
+    if (order_key(x) >= order_key(t->i_max)) {
+        u = top;
+    } else {
+        float p = (x - t->i_lo) * t->position_scale;
+        if (order_key(p) > 0) u = (uint32_t)(p + 0.5f);
+        if (u > top) u = top;
+    }
+    if (u >= top) {
+        *cell = (uint8_t)(t->levels - 1);
+        *frac = FRAC_TOP;
+    } else { /* u / 65535 by a shift and one correction: u < 2^21 */
+        uint8_t c = (uint8_t)(u >> FRAC_BITS);
+        uint32_t r = (u & 0xFFFFu) + c;
+        if (r >= FRAC_TOP) {
+            ++c;
+            r -= FRAC_TOP;
+        }
+        *cell = c;
+        *frac = (uint16_t)r;
+    }
 }
 
-/* F(x, y) for y <= x inside the plane. Inside a cell pair F is quadratic: the bilinear
- * interpolant of the four nodes plus the curvature of the two diagonal cells. */
-static float everett(const tsa_preisach_table_t *t, float x, float y)
+/* Diagonal term T(cell) f (f - 1) in counts (two roundings of a count each, not one of
+ * T / 65535: a coarse grid has heavy diagonal cells). */
+HOT_INLINE int32_t correction_of(const tsa_preisach_table_t *t, uint8_t cell, uint16_t f)
 {
-    int rx, cy;
-    float fx, fy;
+    return -mul_frac(mul_frac(diag_mass(t, cell), f), (uint16_t)(FRAC_TOP - f));
+}
+
+/* F(x, y) in counts from the cells, fractions and diagonal terms of x (row) and y (column),
+ * y <= x. Inside a cell pair F is quadratic: the bilinear interpolant of the four nodes plus the
+ * curvature of the two diagonal cells. */
+static int32_t everett_cached(const tsa_preisach_table_t *t, int rx, uint16_t fx, int32_t cx, int cy, uint16_t fy,
+                              int32_t cyc)
+{
+    int32_t a, b;
+    if (cy >= rx) {
+        uint16_t d;
+        if (cy > rx || fy >= fx) return 0;
+        d = (uint16_t)(fx - fy);
+        return mul_frac(mul_frac(diag_mass(t, rx), d), d);
+    }
+    a = lerp_counts(node(t, rx, cy), node(t, rx, cy + 1), fy);
+    b = lerp_counts(node(t, rx + 1, cy), node(t, rx + 1, cy + 1), fy);
+    return lerp_counts(a, b, fx) + cx + cyc;
+}
+
+/* F(x, y) in counts for y <= x inside the plane. */
+static int32_t everett(const tsa_preisach_table_t *t, float x, float y)
+{
+    uint8_t rx, cy;
+    uint16_t fx, fy;
     locate(t, x, &rx, &fx);
     locate(t, y, &cy, &fy);
-    if (cy >= rx) {
-        if (cy > rx) return 0.0f; /* y > x by rounding */
-        if (fy >= fx) return 0.0f;
-        return diag_mass(t, rx) * (fx - fy) * (fx - fy);
-    }
-    return (1.0f - fx) * ((1.0f - fy) * node(t, rx, cy) + fy * node(t, rx, cy + 1)) +
-           fx * ((1.0f - fy) * node(t, rx + 1, cy) + fy * node(t, rx + 1, cy + 1)) +
-           diag_mass(t, rx) * fx * (fx - 1.0f) + diag_mass(t, cy) * fy * (fy - 1.0f);
+    return everett_cached(t, rx, fx, correction_of(t, rx, fx), cy, fy, correction_of(t, cy, fy));
+}
+
+HOT_INLINE float output_of_counts(const tsa_preisach_table_t *t, int32_t counts)
+{
+    return t->bias + (float)counts * t->count_value;
 }
 
 tsa_status_t tsa_preisach_everett(const tsa_preisach_table_t *table, float x, float y, float *value)
@@ -198,7 +250,7 @@ tsa_status_t tsa_preisach_everett(const tsa_preisach_table_t *table, float x, fl
     if (!table->ready) return TSA_ERR_STATE;
     if (!is_finite(x) || !is_finite(y)) return TSA_ERR_NAN;
     if (y < table->i_lo || x > table->i_max || y > x) return TSA_ERR_RANGE;
-    *value = everett(table, x, y);
+    *value = (float)everett(table, x, y) * table->count_value;
     return TSA_OK;
 }
 
@@ -206,36 +258,15 @@ static float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi 
 
 /* ---- cached locations and outputs of the extrema ------------------------------------------ */
 
-/* (1 - f) a + f b. In the inverse: F(x_r, y) - T(cy) fy (fy - 1) at a row node for y = (cy, fy),
- * or F(x, y_c) - T(rx) fx (fx - 1) at a column node for x = (rx, fx). */
-static inline float lerp(float a, float b, float f) { return a + f * (b - a); }
-
-/* F(x, y) from the cells, fractions and diagonal terms of x (row) and y (column), y <= x. */
-static float everett_cached(const tsa_preisach_table_t *t, int rx, float fx, float cx, int cy, float fy, float cyc)
-{
-    float a, b;
-    if (cy >= rx) {
-        float d;
-        if (cy > rx || fy >= fx) return 0.0f;
-        d = fx - fy;
-        return diag_mass(t, rx) * d * d;
-    }
-    a = node(t, rx, cy);
-    a += fy * (node(t, rx, cy + 1) - a);
-    b = node(t, rx + 1, cy);
-    b += fy * (node(t, rx + 1, cy + 1) - b);
-    return a + fx * (b - a) + cx + cyc;
-}
-
 /* Caches the cell, fraction and diagonal term of extremum index j (0-based). */
 static void locate_entry(const tsa_preisach_table_t *t, tsa_preisach_state_t *s, int j)
 {
-    int cell;
-    float f;
+    uint8_t cell;
+    uint16_t f;
     locate(t, s->extrema[j], &cell, &f);
-    s->cells[j] = (uint8_t)cell;
+    s->cells[j] = cell;
     s->fractions[j] = f;
-    s->corrections[j] = diag_mass(t, cell) * f * (f - 1.0f);
+    s->corrections[j] = correction_of(t, cell, f);
 }
 
 #define NO_MEMO 255u
@@ -243,39 +274,41 @@ static void locate_entry(const tsa_preisach_table_t *t, tsa_preisach_state_t *s,
 /* F between the top entry j (cell, fraction, diagonal term) and its partner p (cell pc below
  * or above it, fraction pf, diagonal term pcor), through the memo when the top stays in the
  * memo's cell. A maximum top is the row coordinate, a minimum top the column coordinate. */
-static float top_everett(const tsa_preisach_table_t *t, tsa_preisach_state_t *s, int j, int pc, float pf, float pcor)
+static int32_t top_everett(const tsa_preisach_table_t *t, tsa_preisach_state_t *s, int j, int pc, uint16_t pf,
+                           int32_t pcor)
 {
     int c = s->cells[j];
-    float f = s->fractions[j];
+    uint16_t f = s->fractions[j];
     int top_is_max = (j & 1) == 0;
     if (top_is_max ? pc >= c : c >= pc) /* the same diagonal cell (or touching it): plain formula */
         return top_is_max ? everett_cached(t, c, f, s->corrections[j], pc, pf, pcor)
                           : everett_cached(t, pc, pf, pcor, c, f, s->corrections[j]);
     if (s->memo_cell != (uint8_t)c) {
-        float lo, hi;
+        int32_t lo, hi;
         if (top_is_max) { /* along the partner's column fraction, at rows c and c + 1 */
-            lo = lerp(node(t, c, pc), node(t, c, pc + 1), pf);
-            hi = lerp(node(t, c + 1, pc), node(t, c + 1, pc + 1), pf);
+            lo = lerp_counts(node(t, c, pc), node(t, c, pc + 1), pf);
+            hi = lerp_counts(node(t, c + 1, pc), node(t, c + 1, pc + 1), pf);
         } else { /* along the partner's row fraction, at columns c and c + 1 */
-            lo = lerp(node(t, pc, c), node(t, pc + 1, c), pf);
-            hi = lerp(node(t, pc, c + 1), node(t, pc + 1, c + 1), pf);
+            lo = lerp_counts(node(t, pc, c), node(t, pc + 1, c), pf);
+            hi = lerp_counts(node(t, pc, c + 1), node(t, pc + 1, c + 1), pf);
         }
         s->memo_base = lo + pcor;
         s->memo_slope = hi - lo;
         s->memo_cell = (uint8_t)c;
     }
-    return s->memo_base + f * s->memo_slope + s->corrections[j];
+    return s->memo_base + mul_frac(s->memo_slope, f) + s->corrections[j];
 }
 
-/* U_j from U_(j-1) (index j 0-based; U_0 = bias - total at e_0 = i_lo): a maximum adds
+/* U_j from U_(j-1) (index j 0-based; U_0 = -total at e_0 = i_lo): a maximum adds
  * 2 F(e_j, e_(j-1)), a minimum subtracts 2 F(e_(j-1), e_j). For j = 0 also the floor output.
  * Only the top entry (j = count - 1) may use the memo. */
 static void refresh_output(const tsa_preisach_table_t *t, tsa_preisach_state_t *s, int j)
 {
-    float below, f, pf = 0.0f, pcor = 0.0f;
+    int32_t below, f, pcor = 0;
+    uint16_t pf = 0;
     int pc = 0;
     if (j == 0) {
-        below = t->bias - t->total;
+        below = -t->total;
     } else {
         below = s->outputs[j - 1];
         pc = s->cells[j - 1];
@@ -284,18 +317,24 @@ static void refresh_output(const tsa_preisach_table_t *t, tsa_preisach_state_t *
     }
     if (j == (int)s->count - 1) {
         f = top_everett(t, s, j, pc, pf, pcor);
-        s->outputs[j] = ((j & 1) == 0) ? below + twice(f) : below - twice(f);
+        s->outputs[j] = ((j & 1) == 0) ? below + 2 * f : below - 2 * f;
     } else if ((j & 1) == 0) { /* index 0, 2, ...: e_1, e_3, ...: maxima */
         f = everett_cached(t, s->cells[j], s->fractions[j], s->corrections[j], pc, pf, pcor);
-        s->outputs[j] = below + twice(f);
+        s->outputs[j] = below + 2 * f;
     } else {
         f = everett_cached(t, pc, pf, pcor, s->cells[j], s->fractions[j], s->corrections[j]);
-        s->outputs[j] = below - twice(f);
+        s->outputs[j] = below - 2 * f;
     }
     if (j == 0) { /* falling from e_1 to i_min = node m */
-        f = everett_cached(t, s->cells[0], s->fractions[0], s->corrections[0], t->expanded_columns, 0.0f, 0.0f);
-        s->floor_output = s->outputs[0] - twice(f);
+        f = everett_cached(t, s->cells[0], s->fractions[0], s->corrections[0], t->expanded_columns, 0, 0);
+        s->floor_output = s->outputs[0] - 2 * f;
     }
+}
+
+/* The float output of the top entry (cached: tsa_preisach_output is O(1)). */
+static void refresh_float_output(const tsa_preisach_table_t *t, tsa_preisach_state_t *s)
+{
+    s->output = output_of_counts(t, s->outputs[s->count - 1]);
 }
 
 tsa_status_t tsa_preisach_state_init(tsa_preisach_state_t *state, const tsa_preisach_table_t *table)
@@ -308,6 +347,7 @@ tsa_status_t tsa_preisach_state_init(tsa_preisach_state_t *state, const tsa_prei
     state->memo_cell = NO_MEMO;
     locate_entry(table, state, 0);
     refresh_output(table, state, 0);
+    refresh_float_output(table, state);
     return TSA_OK;
 }
 
@@ -388,13 +428,14 @@ tsa_status_t tsa_preisach_update(tsa_preisach_state_t *state, const tsa_preisach
     n = state->count;
     locate_entry(table, state, n - 1);
     refresh_output(table, state, n - 1);
+    refresh_float_output(table, state);
     return TSA_OK;
 }
 
-/* The output from the extrema alone (no cached values). */
-static float output_of(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s)
+/* The output in counts from the extrema alone (no cached values). */
+static int32_t output_counts_of(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s)
 {
-    float sum = 0.0f;
+    int32_t sum = 0;
     int n = s->count, j;
     for (j = 1; j <= n; j += 2) {
         float top = s->extrema[j - 1];
@@ -402,14 +443,14 @@ static float output_of(const tsa_preisach_table_t *t, const tsa_preisach_state_t
         float after = (j < n) ? s->extrema[j] : top;
         sum += everett(t, top, below) - everett(t, top, after);
     }
-    return t->bias - t->total + 2.0f * sum;
+    return -t->total + 2 * sum;
 }
 
 tsa_status_t tsa_preisach_output(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state, float *output)
 {
     if (table == NULL || state == NULL || output == NULL) return TSA_ERR_NULL;
     if (!table->ready || !state_valid(state)) return TSA_ERR_STATE;
-    *output = state->outputs[state->count - 1];
+    *output = state->output;
     return TSA_OK;
 }
 
@@ -418,7 +459,7 @@ tsa_status_t tsa_preisach_output_recompute(const tsa_preisach_table_t *table, co
 {
     if (table == NULL || state == NULL || output == NULL) return TSA_ERR_NULL;
     if (!table->ready || !state_valid(state)) return TSA_ERR_STATE;
-    *output = output_of(table, state);
+    *output = output_of_counts(table, output_counts_of(table, state));
     return TSA_OK;
 }
 
@@ -429,7 +470,7 @@ tsa_status_t tsa_preisach_step(tsa_preisach_state_t *state, const tsa_preisach_t
     if (output == NULL) return TSA_ERR_NULL;
     st = tsa_preisach_update(state, table, input);
     if (st != TSA_OK) return st;
-    *output = state->outputs[state->count - 1];
+    *output = state->output;
     return TSA_OK;
 }
 
@@ -493,13 +534,10 @@ tsa_status_t tsa_preisach_output_per_cell(const tsa_preisach_params_t *params, c
 }
 
 /* ---- exact inverse ------------------------------------------------------------------- */
-/* Everything is sign-normalised (case 2 negates outputs and table values) so that the output
- * rises along the move; comparisons use order keys. Only the fixed coordinate's cached
- * location, the cached prefix outputs and the table nodes are read: no Everett evaluation. */
-
-HOT_INLINE float negate_if(float x, int neg) { return neg ? -x : x; }
-
-HOT_INLINE int32_t key_if(float x, int neg) { return order_key(neg ? -x : x); }
+/* In counts the output rises along a rising move and falls along a falling one in both cases
+ * (the table is signed by the case). Only the fixed coordinate's cached location, the cached
+ * prefix outputs and the table nodes are read: no Everett evaluation, no float arithmetic
+ * between the conversion of the desired output and that of the resulting input. */
 
 /* clampf by integer compares. */
 static float clamp_keyed(float x, float lo, float hi)
@@ -508,56 +546,80 @@ static float clamp_keyed(float x, float lo, float hi)
     return k < order_key(lo) ? lo : (k > order_key(hi) ? hi : x);
 }
 
-/* Root f in [0, 1] of a f^2 + b f = d for an increasing quadratic (b >= 0, b + 2a >= 0), by
- * the cancellation-free 2d / (b + sqrt(b^2 + 4ad)): one sqrt, one division. */
-HOT_INLINE float solve_cell(float a, float b, float d)
+/* The root f (f / 65535 in [0, 1]) of a f^2 + b f = d for a quadratic increasing on [0, 1] (b >= 0,
+ * b + 2a >= 0), rounded to the nearest step: digit by digit, no division, no square root. With
+ * delta = 2^-k the increase of q(f) = a f^2 + b f from f to f + delta is P + A,
+ * P = (2 a f + b) delta, A = a delta^2; halving delta halves P and quarters A. Unrolled: the
+ * digit is a constant, no loop counter. */
+#define SOLVE_DIGIT(bit)                 \
+    do {                                 \
+        int32_t inc_ = p + aa;           \
+        if (inc_ <= rest) {              \
+            rest -= inc_;                \
+            f |= (bit);                  \
+            p += aa + aa;                \
+        }                                \
+        p >>= 1;                         \
+        aa >>= 2;                        \
+    } while (0)
+
+static uint16_t solve_cell(int32_t a, int32_t b, int32_t d)
 {
-    float disc, den;
-    if (order_key(d) <= 0) return 0.0f;
-    disc = b * b + four_times(a * d);
-    if (order_key(disc) < 0) disc = 0.0f;
-    den = b + sqrtf(disc);
-    if (order_key(den) <= 0) return 1.0f; /* flat by rounding: the cell's end is the nearest output */
-    den = twice(d) / den;
-    return order_key(den) > order_key(1.0f) ? 1.0f : den;
+    int32_t rest = d, p, aa;
+    uint16_t f = 0;
+    if (rest <= 0) return 0;
+    if (a + b <= rest) return FRAC_TOP;
+    p = b >> 1; /* delta = 1/2 */
+    aa = a >> 2;
+    SOLVE_DIGIT(0x8000u); SOLVE_DIGIT(0x4000u); SOLVE_DIGIT(0x2000u); SOLVE_DIGIT(0x1000u);
+    SOLVE_DIGIT(0x0800u); SOLVE_DIGIT(0x0400u); SOLVE_DIGIT(0x0200u); SOLVE_DIGIT(0x0100u);
+    SOLVE_DIGIT(0x0080u); SOLVE_DIGIT(0x0040u); SOLVE_DIGIT(0x0020u); SOLVE_DIGIT(0x0010u);
+    SOLVE_DIGIT(0x0008u); SOLVE_DIGIT(0x0004u); SOLVE_DIGIT(0x0002u); SOLVE_DIGIT(0x0001u);
+    if (rest > p + aa && f != 0xFFFFu) ++f; /* past half of the next step: round up */
+    return (uint16_t)(f - (f >> 15)); /* f / 65536 -> f / 65535 (to a step) */
 }
 
-static inline unsigned row_start(int r) { return (unsigned)((uint8_t)r * (uint8_t)(r - 1)) >> 1; }
-
-/* Sign-normalised F(x_r, y) - T(cy) fy (fy - 1) at row node r > cy for y = (cy, fy). */
-HOT_INLINE float row_value(const tsa_preisach_table_t *t, int r, int cy, float fy, int neg)
+/* F(x_r, y) - T(cy) fy (fy - 1) at row node r > cy for y = (cy, fy). */
+HOT_INLINE int32_t row_value(const tsa_preisach_table_t *t, int r, int cy, uint16_t fy)
 {
-    const float *row = &t->everett[row_start(r) + (unsigned)cy];
-    return negate_if(lerp(row[0], (cy + 1 < r) ? row[1] : 0.0f, fy), neg);
+    const int32_t *row = &t->everett[row_start(r) + (unsigned)cy];
+    return lerp_counts(row[0], (cy + 1 < r) ? row[1] : 0, fy);
 }
 
-/* Sign-normalised F(x, y_c) - T(rx) fx (fx - 1) at column node c <= rx for x = (rx, fx);
- * row0, row1: the table rows rx and rx + 1. */
-HOT_INLINE float col_value(const float *row0, const float *row1, int c, int rx, float fx, int neg)
+/* F(x, y_c) - T(rx) fx (fx - 1) at column node c <= rx for x = (rx, fx); row0, row1: the table
+ * rows rx and rx + 1. */
+HOT_INLINE int32_t col_value(const int32_t *row0, const int32_t *row1, int c, int rx, uint16_t fx)
 {
-    return negate_if(lerp((c < rx) ? row0[c] : 0.0f, row1[c], fx), neg);
+    return lerp_counts((c < rx) ? row0[c] : 0, row1[c], fx);
 }
 
 /* The inverse reads a stack of n entries whose top (index n - 1) is stored at index top with
  * output top_output: the state itself (top = n - 1), or the state as the update's overflow merge
  * will leave it (two entries below the top dropped), without copying it. */
-static inline int slot(int j, int n, int top) { return j == n - 1 ? top : j; }
+HOT_INLINE int slot(int j, int n, int top) { return j == n - 1 ? top : j; }
 
-/* Rising move (sign-normalised). */
+/* The input of a position (cell, fraction f / 65535), kept inside [lo, hi] against rounding. */
+static float input_at(const tsa_preisach_table_t *t, int cell, uint16_t f, float lo, float hi)
+{
+    return clamp_keyed(t->node_inputs[cell] + (float)f * t->fraction_edge, lo, hi);
+}
+
+/* Rising move to want (counts). */
 static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s, int n, int top,
-                                   float top_output, float desired, int neg, float *input)
+                                   int32_t top_output, int32_t want, float *input)
 {
     int a = (n & 1) ? n - 1 : n; /* 1-based index of the minimum e_a the move rises from */
-    int cy, clo, chi, r_lo, r_hi, found, rx, lo_j, fixed_j = 0, below_r = -1, above_r = -1;
-    float fy, base, target, fx, tri, v, lo_v, hi_v, below_g = 0.0f, above_g = 0.0f;
-    int32_t want = key_if(desired, neg), goal;
+    int cy, clo, chi, r_lo, r_hi, found, rx, lo_j, fixed_j = 0, below_r = -1;
+    uint16_t fy, fx;
+    int32_t base, target, tri, below_g = 0, fixed_corr = 0;
+    float lo_v, hi_v;
     /* Segments end at the older maxima e_(a-1) with output U_(a-1): a scan of comparisons. */
-    while (a >= 2 && want > key_if(s->outputs[a - 2], neg)) a -= 2;
+    while (a >= 2 && want > s->outputs[a - 2]) a -= 2;
     if (a >= 2) {
         chi = s->cells[a - 2];
         hi_v = s->extrema[a - 2];
     } else {
-        if (want > key_if(t->bias + t->total, neg)) {
+        if (want > t->total) {
             *input = t->i_max;
             return TSA_ERR_UNREACHABLE;
         }
@@ -569,40 +631,34 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
     lo_v = s->extrema[lo_j];
     if (a == 0) {
         cy = 0;
-        fy = 0.0f;
-        base = t->bias - t->total;
-        target = half(desired - base);
+        fy = 0;
+        base = -t->total;
     } else {
         fixed_j = slot(a - 1, n, top);
         cy = s->cells[fixed_j];
         fy = s->fractions[fixed_j];
+        fixed_corr = s->corrections[fixed_j];
         base = (a == n) ? top_output : s->outputs[a - 1];
-        /* u(v) = U_a + 2 F(v, e_a); F(x_r, e_a) = lerp(node(r, cy), node(r, cy + 1), fy) + corr. */
-        target = half(desired - base) - s->corrections[fixed_j];
     }
-    target = negate_if(target, neg);
-    goal = order_key(target);
+    /* u(v) = U_a + 2 F(v, e_a); F(x_r, e_a) = lerp(node(r, cy), node(r, cy + 1), fy) + corr. */
+    target = ((want - base) >> 1) - fixed_corr;
     /* Smallest row node r in (lo, hi] reaching the target: bisection. The interpolant lies
-     * between its two nodes, so most probes are decided by two integer key compares; the others
-     * are evaluated and kept for the cell solve. */
+     * between its two nodes, so most probes are decided by the two node values. */
     r_lo = clo + 1;
     r_hi = chi;
     found = chi + 1;
     while (r_lo <= r_hi) {
         int r = (r_lo + r_hi) >> 1, yes;
-        const float *row = &t->everett[row_start(r) + (unsigned)cy];
-        int32_t k0 = key_if(row[0], neg), k1 = (cy + 1 < r) ? key_if(row[1], neg) : 0;
-        if (k0 >= goal && k1 >= goal) {
+        const int32_t *row = &t->everett[row_start(r) + (unsigned)cy];
+        int32_t k0 = row[0], k1 = (cy + 1 < r) ? row[1] : 0;
+        if (k0 >= target && k1 >= target) {
             yes = 1;
-        } else if (k0 < goal && k1 < goal) {
+        } else if (k0 < target && k1 < target) {
             yes = 0;
         } else {
-            float g = row_value(t, r, cy, fy, neg);
-            yes = order_key(g) >= goal;
-            if (yes) {
-                above_r = r;
-                above_g = g;
-            } else {
+            int32_t g = lerp_counts(k0, k1, fy);
+            yes = g >= target;
+            if (!yes) {
                 below_r = r;
                 below_g = g;
             }
@@ -615,36 +671,36 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
         }
     }
     rx = found - 1; /* the row cell holding the solution */
-    tri = negate_if(diag_mass(t, rx), neg);
+    tri = diag_mass(t, rx);
     if (rx == cy) { /* same diagonal cell as e_a: F = T (fx - fy)^2 */
-        float rest = (a == 0) ? target : target + negate_if(s->corrections[fixed_j], neg);
-        fx = (order_key(tri) > 0 && order_key(rest) > 0) ? fy + sqrtf(rest / tri) : fy;
+        uint32_t x = (uint32_t)fy + solve_cell(tri, 0, target + fixed_corr);
+        fx = (uint16_t)(x > FRAC_TOP ? FRAC_TOP : x);
     } else {
-        float g0 = (below_r == rx) ? below_g : row_value(t, rx, cy, fy, neg);
-        float g1 = (above_r == rx + 1) ? above_g : row_value(t, rx + 1, cy, fy, neg);
+        int32_t g0 = (below_r == rx) ? below_g : row_value(t, rx, cy, fy);
+        int32_t g1 = row_value(t, rx + 1, cy, fy);
         fx = solve_cell(tri, g1 - g0 - tri, target - g0);
     }
-    v = t->node_inputs[rx] + fx * t->edge;
-    *input = clamp_keyed(v, lo_v, hi_v); /* rounding must not leave the segment (nor the range) */
+    *input = input_at(t, rx, fx, lo_v, hi_v); /* rounding must not leave the segment (nor the range) */
     return TSA_OK;
 }
 
-/* Falling move (sign-normalised). */
+/* Falling move to want (counts). */
 static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s, int n, int top,
-                                    float top_output, float desired, int neg, float *input)
+                                    int32_t top_output, int32_t want, float *input)
 {
     int b = (n & 1) ? n : n - 1; /* 1-based index of the maximum e_b the move falls from */
-    int rx, clow, cup, c_lo, c_hi, found, cy, up_j, fixed_j, above_c = -1, below_c = -1;
-    float fx, low_v, up_v, target, fy, tri, v, above_h = 0.0f, below_h = 0.0f;
-    int32_t want = key_if(desired, neg), goal;
-    const float *row0, *row1;
+    int rx, clow, cup, c_lo, c_hi, found, cy, up_j, fixed_j, above_c = -1;
+    uint16_t fx, fy;
+    int32_t target, tri, above_h = 0;
+    float low_v, up_v;
+    const int32_t *row0, *row1;
     /* Segments end at the older minima e_(b-1) with output U_(b-1). */
-    while (b >= 3 && want < key_if(s->outputs[b - 2], neg)) b -= 2;
+    while (b >= 3 && want < s->outputs[b - 2]) b -= 2;
     if (b >= 3) {
         clow = s->cells[b - 2];
         low_v = s->extrema[b - 2];
     } else {
-        if (want < key_if(s->floor_output, neg)) {
+        if (want < s->floor_output) {
             *input = t->i_min;
             return TSA_ERR_UNREACHABLE;
         }
@@ -658,8 +714,7 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
     rx = s->cells[fixed_j];
     fx = s->fractions[fixed_j];
     /* u(v) = U_b - 2 F(e_b, v); F(e_b, y_c) = lerp(node(rx, c), node(rx + 1, c), fx) + corr. */
-    target = negate_if(half(((b == n) ? top_output : s->outputs[b - 1]) - desired) - s->corrections[fixed_j], neg);
-    goal = order_key(target);
+    target = ((((b == n) ? top_output : s->outputs[b - 1]) - want) >> 1) - s->corrections[fixed_j];
     row0 = &t->everett[row_start(rx)];     /* node(rx, c) = row0[c], c < rx */
     row1 = &t->everett[row_start(rx + 1)]; /* node(rx + 1, c) = row1[c] */
     /* Largest column node c in (low, up] still reaching the target (decreasing in c). */
@@ -668,20 +723,17 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
     found = clow;
     while (c_lo <= c_hi) {
         int c = (c_lo + c_hi) >> 1, yes;
-        int32_t k0 = (c < rx) ? key_if(row0[c], neg) : 0, k1 = key_if(row1[c], neg);
-        if (k0 >= goal && k1 >= goal) {
+        int32_t k0 = (c < rx) ? row0[c] : 0, k1 = row1[c];
+        if (k0 >= target && k1 >= target) {
             yes = 1;
-        } else if (k0 < goal && k1 < goal) {
+        } else if (k0 < target && k1 < target) {
             yes = 0;
         } else {
-            float h = col_value(row0, row1, c, rx, fx, neg);
-            yes = order_key(h) >= goal;
+            int32_t h = lerp_counts(k0, k1, fx);
+            yes = h >= target;
             if (yes) {
                 above_c = c;
                 above_h = h;
-            } else {
-                below_c = c;
-                below_h = h;
             }
         }
         if (yes) {
@@ -692,69 +744,70 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
         }
     }
     cy = found; /* the column cell holding the solution */
-    tri = negate_if(diag_mass(t, cy), neg);
+    tri = diag_mass(t, cy);
     if (cy == rx) { /* same diagonal cell as e_b: F = T (fx - fy)^2 */
-        float rest = target + negate_if(s->corrections[fixed_j], neg);
-        fy = (order_key(tri) > 0 && order_key(rest) > 0) ? fx - sqrtf(rest / tri) : fx;
+        uint16_t d = solve_cell(tri, 0, target + s->corrections[fixed_j]);
+        fy = (uint16_t)(d >= fx ? 0 : fx - d);
     } else {
-        float h0 = (above_c == cy) ? above_h : col_value(row0, row1, cy, rx, fx, neg);
-        float h1 = (below_c == cy + 1) ? below_h : col_value(row0, row1, cy + 1, rx, fx, neg);
+        int32_t h0 = (above_c == cy) ? above_h : col_value(row0, row1, cy, rx, fx);
+        int32_t h1 = col_value(row0, row1, cy + 1, rx, fx);
         fy = solve_cell(-tri, h0 - h1 + tri, h0 - target);
     }
-    v = t->node_inputs[cy] + fy * t->edge;
-    *input = clamp_keyed(v, low_v, up_v);
+    *input = input_at(t, cy, fy, low_v, up_v);
     return TSA_OK;
 }
 
-/* Direction of the move to desired from a stack (n, top, top_output): +1 rising, -1 falling,
- * 0 already there (sign-normalised). */
-static int move_direction(float desired, float top_output, int neg)
+/* A desired output in counts, clamped to +-2^30 (far beyond every reachable output). */
+static int32_t counts_of(const tsa_preisach_table_t *t, float desired)
 {
-    int32_t want = key_if(desired, neg), now = key_if(top_output, neg);
-    return want > now ? 1 : (want < now ? -1 : 0);
+    float v = (desired - t->bias) * t->counts_per_output;
+    if (order_key(v) >= order_key((float)COUNT_LIMIT)) return COUNT_LIMIT;
+    if (order_key(v) <= order_key(-(float)COUNT_LIMIT)) return -COUNT_LIMIT;
+    return (int32_t)v;
 }
 
 tsa_status_t tsa_preisach_inverse(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state,
                                   float desired, float *input)
 {
-    int n, top, neg, dir, reversal;
-    float top_output;
+    int n, top, dir, reversal;
+    int32_t want, top_output;
     if (table == NULL || state == NULL || input == NULL) return TSA_ERR_NULL;
     if (!table->ready || !state_valid(state)) return TSA_ERR_STATE;
     if (!is_finite(desired)) return TSA_ERR_NAN;
     n = state->count;
     top = n - 1;
     top_output = state->outputs[top];
-    neg = (table->sign_case != TSA_PREISACH_CASE_INCREASING);
-    dir = move_direction(desired, top_output, neg);
-    if (dir == 0) {
+    want = counts_of(table, desired);
+    if (want == top_output) {
         *input = state->extrema[top];
         return TSA_OK;
     }
+    dir = want > top_output ? 1 : -1;
     reversal = (n & 1) ? dir < 0 : dir > 0; /* a maximum reverses by falling, a minimum by rising */
     if (reversal && n == TSA_PREISACH_MAX_EXTREMA) {
         /* The update will first merge the innermost loop (e_(n-2), e_(n-1)) away: invert that
          * stack, whose top e_n sits on e_(n-3) with a new prefix output. */
         int j = n - 3; /* 0-based index of e_(n-2), the new place of e_n */
         int below = j - 1;
-        float f;
+        int32_t f;
         if ((j & 1) == 0) {
             f = everett_cached(table, state->cells[top], state->fractions[top], state->corrections[top],
                                state->cells[below], state->fractions[below], state->corrections[below]);
-            top_output = state->outputs[below] + twice(f);
+            top_output = state->outputs[below] + 2 * f;
         } else {
             f = everett_cached(table, state->cells[below], state->fractions[below], state->corrections[below],
                                state->cells[top], state->fractions[top], state->corrections[top]);
-            top_output = state->outputs[below] - twice(f);
+            top_output = state->outputs[below] - 2 * f;
         }
-        if (move_direction(desired, top_output, neg) != dir) { /* the target lies in the jump the merge makes */
+        if (want == top_output || (want > top_output ? 1 : -1) != dir) {
+            /* the target lies in the jump the merge makes */
             *input = state->extrema[top];
             return TSA_ERR_UNREACHABLE;
         }
         n -= 2;
     }
-    return dir > 0 ? inverse_rising(table, state, n, top, top_output, desired, neg, input)
-                   : inverse_falling(table, state, n, top, top_output, desired, neg, input);
+    return dir > 0 ? inverse_rising(table, state, n, top, top_output, want, input)
+                   : inverse_falling(table, state, n, top, top_output, want, input);
 }
 
 /* ---- Algorithm 1 (iterative reference) -------------------------------------------------- */
@@ -764,7 +817,7 @@ static float trial_output(const tsa_preisach_table_t *t, const tsa_preisach_stat
     tsa_preisach_state_t trial = *s;
     v = clampf(v, t->i_min, t->i_max);
     (void)tsa_preisach_update(&trial, t, v);
-    return trial.outputs[trial.count - 1];
+    return trial.output;
 }
 
 tsa_status_t tsa_preisach_inverse_alg1(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state,
@@ -785,7 +838,7 @@ tsa_status_t tsa_preisach_inverse_alg1(const tsa_preisach_table_t *table, const 
         return TSA_ERR_PARAM;
     cur = *state;
     v = cur.extrema[cur.count - 1];
-    u = cur.outputs[cur.count - 1];
+    u = cur.output;
     s = (table->sign_case == TSA_PREISACH_CASE_INCREASING) ? 1.0f : -1.0f;
     dir = (s * (desired - u) > 0.0f) ? 1.0f : -1.0f;
     limit = dir > 0.0f ? table->i_max : table->i_min;
@@ -840,12 +893,12 @@ tsa_status_t tsa_preisach_inverse_alg1(const tsa_preisach_table_t *table, const 
 
 tsa_status_t tsa_preisach_theorem1(const tsa_preisach_table_t *table, float *e_max, float *range_loss)
 {
-    float rho_mass;
+    int32_t rho_mass;
     if (table == NULL || e_max == NULL || range_loss == NULL) return TSA_ERR_NULL;
     if (!table->ready) return TSA_ERR_STATE;
     /* rho block = whole plane - mu triangle [i_min, i_max] - sigma triangle [i_lo, i_min]. */
     rho_mass = table->total - everett(table, table->i_max, table->i_min) - everett(table, table->i_min, table->i_lo);
-    *e_max = 2.0f * fabsf(rho_mass);
+    *e_max = 2.0f * fabsf((float)rho_mass * table->count_value);
     *range_loss = *e_max;
     return TSA_OK;
 }

@@ -34,7 +34,7 @@ extern "C" {
 #endif
 
 /* Device maximum discretisation level; the Everett table and the density array hold
- * TSA_PREISACH_MAX_CELLS = L_max (L_max + 1) / 2 floats each. Array sizes below are literals
+ * TSA_PREISACH_MAX_CELLS = L_max (L_max + 1) / 2 4-byte entries each. Array sizes below are literals
  * because the cffi parser cannot size arrays by macro; preisach.c asserts they agree. */
 #define TSA_PREISACH_MAX_LEVELS 32
 #define TSA_PREISACH_MAX_CELLS 528
@@ -56,6 +56,15 @@ typedef struct {
     float density[528];      /* L (L + 1) / 2 used, index r (r - 1) / 2 + c - 1 */
 } tsa_preisach_params_t;
 
+/* Fixed point (docs/hysteresis.md, "fixed point"): the AVR has no FPU (a float add ~120 cycles,
+ * a multiply ~100, a division or sqrt ~500), so the table and the per-extremum caches are
+ * integers. Everett values are int32 "counts": F = counts * count_value, the scale chosen at init
+ * so that the sum of |cell masses| is 2^29 counts, and signed by the case so that rho and mu are
+ * >= 0 in counts in both cases (the inverse needs no sign logic). A plane position is a cell c
+ * and a 16-bit fraction f, c + f / 65535 (65535: the top of the cell, so that i_max is exact):
+ * the input is resolved to l / 65535, rounded to nearest. */
+#define TSA_PREISACH_FRACTION_ONE 65535
+
 typedef struct {
     uint8_t levels;
     uint8_t expanded_columns;
@@ -65,31 +74,34 @@ typedef struct {
     float i_min;
     float i_max;
     float edge;               /* l = (i_max - i_lo) / L */
-    float inv_edge;
+    float position_scale;     /* 65535 / l: input offset -> plane position in fraction steps */
+    float fraction_edge;      /* l / 65535: one fraction step as an input */
     float bias;
-    float total;              /* F(i_max, i_lo): the output at i_max is bias + total */
+    float count_value;        /* output per count (negative in case 2) */
+    float counts_per_output;  /* 1 / count_value */
+    int32_t total;            /* F(i_max, i_lo) in counts: the output at i_max is bias + total */
     float node_inputs[33];    /* i_lo + r l, r = 0 .. L (grid node inputs; L + 1 used) */
-    /* F at the nodes x = i_lo + r l, y = i_lo + c l, 0 <= c < r <= L, index r (r - 1) / 2 + c
-     * (F is 0 when c = r). L (L + 1) / 2 entries used. */
-    float everett[528];
+    /* F in counts at the nodes x = i_lo + r l, y = i_lo + c l, 0 <= c < r <= L, index
+     * r (r - 1) / 2 + c (F is 0 when c = r). L (L + 1) / 2 entries used. */
+    int32_t everett[528];
 } tsa_preisach_table_t;
 
 typedef struct {
     float extrema[32];        /* e_1 .. e_count; e_count is the current input */
     /* Cached per extremum e_j (index j - 1), kept by every update so that the output is O(1)
-     * and the inverse needs no Everett evaluation from scratch: */
-    float outputs[32];        /* U_j: output of the prefix e_1 .. e_j, i.e. the output the operator
-                               * gives when a monotone move wipes back to e_j; outputs[count - 1]
-                               * is the current output */
-    float fractions[32];      /* position of e_j inside its plane cell, 0 .. 1 */
-    float corrections[32];    /* T(cell) f (f - 1): the diagonal-cell curvature term of F at e_j */
-    float floor_output;       /* output after falling from e_1 to i_min (lowest reachable now) */
+     * and the inverse needs no Everett evaluation from scratch (all in counts): */
+    int32_t outputs[32];      /* U_j - bias: output of the prefix e_1 .. e_j, i.e. the output the
+                               * operator gives when a monotone move wipes back to e_j */
+    int32_t corrections[32];  /* T(cell) f (f - 1): the diagonal-cell curvature term of F at e_j */
+    uint16_t fractions[32];   /* position of e_j inside its plane cell, f / 65535 */
+    uint8_t cells[32];        /* plane cell (0-based level) of e_j */
+    int32_t floor_output;     /* counts after falling from e_1 to i_min (lowest reachable now) */
+    float output;             /* the current output bias + outputs[count - 1] * count_value */
     /* Memo of the top entry's F along its fixed partner e_(n-1) inside the top's current cell
      * (F = memo_base + f memo_slope + the top's diagonal term), so that a move that stays in
      * its cell costs one multiply-add; memo_cell 255: none. */
-    float memo_base;
-    float memo_slope;
-    uint8_t cells[32];        /* plane cell (0-based level) of e_j */
+    int32_t memo_base;
+    int32_t memo_slope;
     uint8_t count;            /* n >= 1 */
     uint8_t merges;           /* saturating count of forced merges on stack overflow */
     uint8_t memo_cell;
