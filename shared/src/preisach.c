@@ -30,6 +30,7 @@ _Static_assert(TSA_PREISACH_FRACTION_ONE == 65535L && (long)TSA_PREISACH_MAX_LEV
  * differences stay below 2^31 (|F| <= M, |U - bias| <= M, the inverse's targets <= 1.5 * 2^30). */
 #define COUNT_FULL_SCALE 536870912.0f /* 2^29 */
 #define COUNT_LIMIT 1073741824L       /* 2^30: desired outputs are clamped here before conversion */
+#define BIAS_FAR INT32_MIN            /* bias_counts: the bias is not within +-2^28 counts */
 
 /* The hot helpers must inline (-Os would call them: ~20 cycles a call on the AVR). */
 #if defined(__GNUC__)
@@ -156,6 +157,10 @@ tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_prei
     if (params->sign_case == TSA_PREISACH_CASE_DECREASING) per_count = -per_count;
     table->count_value = per_count;
     table->counts_per_output = 1.0f / per_count;
+    {
+        float b = params->bias * table->counts_per_output;
+        table->bias_counts = (fabsf(b) < 0.5f * COUNT_FULL_SCALE) ? (int32_t)b : BIAS_FAR;
+    }
     /* Triangle [c, r] = triangle [c, r-1] + triangle [c+1, r] - triangle [c+1, r-1] + cell (r, c+1)
      * (1-based cell row r, column c+1), exact in integers from the rounded cell masses. Built by
      * increasing r, decreasing c. */
@@ -563,7 +568,7 @@ static float clamp_keyed(float x, float lo, float hi)
         aa >>= 2;                        \
     } while (0)
 
-static uint16_t solve_cell(int32_t a, int32_t b, int32_t d)
+HOT_INLINE uint16_t solve_cell(int32_t a, int32_t b, int32_t d)
 {
     int32_t rest = d, p, aa;
     uint16_t f = 0;
@@ -609,9 +614,9 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
                                    int32_t top_output, int32_t want, float *input)
 {
     int a = (n & 1) ? n - 1 : n; /* 1-based index of the minimum e_a the move rises from */
-    int cy, clo, chi, r_lo, r_hi, found, rx, lo_j, fixed_j = 0, below_r = -1;
+    int cy, clo, chi, found, rx, lo_j, fixed_j = 0, below_r = -1, above_r = -1;
     uint16_t fy, fx;
-    int32_t base, target, tri, below_g = 0, fixed_corr = 0;
+    int32_t base, target, tri, below_g = 0, above_g = 0, fixed_corr = 0;
     float lo_v, hi_v;
     /* Segments end at the older maxima e_(a-1) with output U_(a-1): a scan of comparisons. */
     while (a >= 2 && want > s->outputs[a - 2]) a -= 2;
@@ -644,31 +649,32 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
     target = ((want - base) >> 1) - fixed_corr;
     /* Smallest row node r in (lo, hi] reaching the target: bisection. The interpolant lies
      * between its two nodes, so most probes are decided by the two node values. */
-    r_lo = clo + 1;
-    r_hi = chi;
-    found = chi + 1;
-    while (r_lo <= r_hi) {
-        int r = (r_lo + r_hi) >> 1, yes;
-        const int32_t *row = &t->everett[row_start(r) + (unsigned)cy];
-        int32_t k0 = row[0], k1 = (cy + 1 < r) ? row[1] : 0;
-        if (k0 >= target && k1 >= target) {
-            yes = 1;
-        } else if (k0 < target && k1 < target) {
-            yes = 0;
-        } else {
-            int32_t g = lerp_counts(k0, k1, fy);
-            yes = g >= target;
-            if (!yes) {
-                below_r = r;
-                below_g = g;
+    {
+        /* node(r, cy) is col[row_start(r)]; unsigned 8-bit indices (the AVR's native width) */
+        const int32_t *col = &t->everett[cy];
+        uint8_t lo8 = (uint8_t)(clo + 1), hi8 = (uint8_t)(chi + 1), cy1 = (uint8_t)(cy + 1);
+        while (lo8 < hi8) { /* invariant: the answer is in [lo8, hi8] (hi8: none below) */
+            uint8_t r = (uint8_t)((lo8 + hi8) >> 1);
+            const int32_t *row = col + row_start(r);
+            int32_t k0 = row[0], k1 = (cy1 < r) ? row[1] : 0;
+            if (k0 >= target && k1 >= target) { /* the interpolant lies between its two nodes */
+                hi8 = r;
+            } else if (k0 < target && k1 < target) {
+                lo8 = (uint8_t)(r + 1);
+            } else {
+                int32_t g = lerp_counts(k0, k1, fy);
+                if (g >= target) {
+                    above_r = r;
+                    above_g = g;
+                    hi8 = r;
+                } else {
+                    below_r = r;
+                    below_g = g;
+                    lo8 = (uint8_t)(r + 1);
+                }
             }
         }
-        if (yes) {
-            found = r;
-            r_hi = r - 1;
-        } else {
-            r_lo = r + 1;
-        }
+        found = hi8;
     }
     rx = found - 1; /* the row cell holding the solution */
     tri = diag_mass(t, rx);
@@ -677,7 +683,7 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
         fx = (uint16_t)(x > FRAC_TOP ? FRAC_TOP : x);
     } else {
         int32_t g0 = (below_r == rx) ? below_g : row_value(t, rx, cy, fy);
-        int32_t g1 = row_value(t, rx + 1, cy, fy);
+        int32_t g1 = (above_r == rx + 1) ? above_g : row_value(t, rx + 1, cy, fy);
         fx = solve_cell(tri, g1 - g0 - tri, target - g0);
     }
     *input = input_at(t, rx, fx, lo_v, hi_v); /* rounding must not leave the segment (nor the range) */
@@ -689,9 +695,9 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
                                     int32_t top_output, int32_t want, float *input)
 {
     int b = (n & 1) ? n : n - 1; /* 1-based index of the maximum e_b the move falls from */
-    int rx, clow, cup, c_lo, c_hi, found, cy, up_j, fixed_j, above_c = -1;
+    int rx, clow, cup, found, cy, up_j, fixed_j, above_c = -1, below_c = -1;
     uint16_t fx, fy;
-    int32_t target, tri, above_h = 0;
+    int32_t target, tri, above_h = 0, below_h = 0;
     float low_v, up_v;
     const int32_t *row0, *row1;
     /* Segments end at the older minima e_(b-1) with output U_(b-1). */
@@ -718,30 +724,29 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
     row0 = &t->everett[row_start(rx)];     /* node(rx, c) = row0[c], c < rx */
     row1 = &t->everett[row_start(rx + 1)]; /* node(rx + 1, c) = row1[c] */
     /* Largest column node c in (low, up] still reaching the target (decreasing in c). */
-    c_lo = clow + 1;
-    c_hi = cup;
-    found = clow;
-    while (c_lo <= c_hi) {
-        int c = (c_lo + c_hi) >> 1, yes;
-        int32_t k0 = (c < rx) ? row0[c] : 0, k1 = row1[c];
-        if (k0 >= target && k1 >= target) {
-            yes = 1;
-        } else if (k0 < target && k1 < target) {
-            yes = 0;
-        } else {
-            int32_t h = lerp_counts(k0, k1, fx);
-            yes = h >= target;
-            if (yes) {
-                above_c = c;
-                above_h = h;
+    {
+        uint8_t lo8 = (uint8_t)clow, hi8 = (uint8_t)cup, rx8 = (uint8_t)rx;
+        while (lo8 < hi8) { /* invariant: the answer is in [lo8, hi8] (lo8 = clow: none above) */
+            uint8_t c = (uint8_t)((lo8 + hi8 + 1) >> 1);
+            int32_t k0 = (c < rx8) ? row0[c] : 0, k1 = row1[c];
+            if (k0 >= target && k1 >= target) {
+                lo8 = c;
+            } else if (k0 < target && k1 < target) {
+                hi8 = (uint8_t)(c - 1);
+            } else {
+                int32_t h = lerp_counts(k0, k1, fx);
+                if (h >= target) {
+                    above_c = c;
+                    above_h = h;
+                    lo8 = c;
+                } else {
+                    below_c = c;
+                    below_h = h;
+                    hi8 = (uint8_t)(c - 1);
+                }
             }
         }
-        if (yes) {
-            found = c;
-            c_lo = c + 1;
-        } else {
-            c_hi = c - 1;
-        }
+        found = lo8;
     }
     cy = found; /* the column cell holding the solution */
     tri = diag_mass(t, cy);
@@ -750,20 +755,37 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
         fy = (uint16_t)(d >= fx ? 0 : fx - d);
     } else {
         int32_t h0 = (above_c == cy) ? above_h : col_value(row0, row1, cy, rx, fx);
-        int32_t h1 = col_value(row0, row1, cy + 1, rx, fx);
+        int32_t h1 = (below_c == cy + 1) ? below_h : col_value(row0, row1, cy + 1, rx, fx);
         fy = solve_cell(-tri, h0 - h1 + tri, h0 - target);
     }
     *input = input_at(t, cy, fy, low_v, up_v);
     return TSA_OK;
 }
 
-/* A desired output in counts, clamped to +-2^30 (far beyond every reachable output). */
+/* A desired output in counts, clamped near +-2^30 (beyond every reachable output, |U| <= 2^29).
+ * With the bias within +-2^28 counts (bias_counts; else BIAS_FAR) the subtraction is an integer
+ * one after the conversion (a float add is ~110 cycles on the AVR): the product is converted
+ * below 2^30 (float rounding < 2^7 counts), a larger one clamped, still >= 3 * 2^28 away. */
 static int32_t counts_of(const tsa_preisach_table_t *t, float desired)
 {
-    float v = (desired - t->bias) * t->counts_per_output;
-    if (order_key(v) >= order_key((float)COUNT_LIMIT)) return COUNT_LIMIT;
-    if (order_key(v) <= order_key(-(float)COUNT_LIMIT)) return -COUNT_LIMIT;
-    return (int32_t)v;
+    float v;
+    uint32_t magnitude;
+    int32_t w;
+    if (t->bias_counts == BIAS_FAR) {
+        v = (desired - t->bias) * t->counts_per_output;
+        w = 0;
+    } else {
+        v = desired * t->counts_per_output;
+        w = t->bias_counts;
+    }
+    /* |v| >= 2^30 (bits of the magnitude at or above those of 2^30): clamp before converting */
+    memcpy(&magnitude, &v, sizeof magnitude);
+    if ((magnitude & 0x7FFFFFFFUL) >= 0x4E800000UL) {
+        w = (int32_t)(magnitude >> 31) ? -COUNT_LIMIT - w : COUNT_LIMIT - w;
+        return w > COUNT_LIMIT ? COUNT_LIMIT : (w < -COUNT_LIMIT ? -COUNT_LIMIT : w);
+    }
+    w = (int32_t)v - w;
+    return w > COUNT_LIMIT ? COUNT_LIMIT : (w < -COUNT_LIMIT ? -COUNT_LIMIT : w);
 }
 
 tsa_status_t tsa_preisach_inverse(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state,

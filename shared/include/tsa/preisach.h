@@ -80,6 +80,7 @@ typedef struct {
     float count_value;        /* output per count (negative in case 2) */
     float counts_per_output;  /* 1 / count_value */
     int32_t total;            /* F(i_max, i_lo) in counts: the output at i_max is bias + total */
+    int32_t bias_counts;      /* bias / count_value when within +-2^28 counts, else INT32_MIN */
     float node_inputs[33];    /* i_lo + r l, r = 0 .. L (grid node inputs; L + 1 used) */
     /* F in counts at the nodes x = i_lo + r l, y = i_lo + c l, 0 <= c < r <= L, index
      * r (r - 1) / 2 + c (F is 0 when c = r). L (L + 1) / 2 entries used. */
