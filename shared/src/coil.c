@@ -870,7 +870,12 @@ tsa_status_t tsa_coil_lut_turns_from(const tsa_coil_lut_t *lut, float contractio
     }
     *segment = k;
     memcpy(&contraction_m, &c, sizeof c); /* -0 made +0; one copy of the value lives on */
+#if defined(__AVR__)
+    /* avr-libc's fma rounds once: ~50 cycles less than the multiply and the add */
+    float t = fma(lut->slope_turns_per_m[k], contraction_m, lut->intercept_turns[k]);
+#else
     float t = lut->intercept_turns[k] + lut->slope_turns_per_m[k] * contraction_m;
+#endif
     /* Rounding must never carry the result past the table's turn range (turns >= +0). */
     uint32_t tb = coil_bits(t);
     if (tb < coil_bits(lut->turns_first) || (tb & 0x80000000ul) != 0) {
