@@ -191,7 +191,15 @@ static void locate(const tsa_preisach_table_t *t, float x, uint8_t *cell, uint16
         u = top;
     } else {
         float p = (x - t->i_lo) * t->position_scale;
-        if (order_key(p) > 0) u = (uint32_t)(p + 0.5f);
+        if (order_key(p) > 0) {
+            /* round to nearest: truncate 2p (an exponent increment, exact) and halve, instead of
+             * a ~110-cycle float add of 0.5 */
+            uint32_t b;
+            memcpy(&b, &p, sizeof b);
+            if (b < 0x7F000000UL && b >= 0x00800000UL) b += 0x00800000UL; /* 2p, p normal */
+            memcpy(&p, &b, sizeof p);
+            u = ((uint32_t)p + 1u) >> 1;
+        }
         if (u > top) u = top;
     }
     if (u >= top) {
@@ -565,8 +573,17 @@ static float clamp_keyed(float x, float lo, float hi)
             p += aa + aa;                \
         }                                \
         p >>= 1;                         \
-        aa >>= 2;                        \
+        aa >>= 1;                        \
+        SHIFT_BARRIER(aa);               \
+        aa >>= 1;                        \
     } while (0)
+
+/* Two single shifts, not gcc's shift loop (4 cycles a bit for an int32 on the AVR, no loop). */
+#if defined(__AVR__) && defined(__GNUC__)
+#define SHIFT_BARRIER(x) __asm__("" : "+r"(x))
+#else
+#define SHIFT_BARRIER(x) ((void)0)
+#endif
 
 HOT_INLINE uint16_t solve_cell(int32_t a, int32_t b, int32_t d)
 {
