@@ -58,12 +58,18 @@ class DeviceConfigResult:
     inverse_inputs: np.ndarray
     achieved: np.ndarray            # output after applying the inverse's input
     depth_before: np.ndarray
+    core_status: np.ndarray         # tsa_preisach_inverse_counts on the same state and target
+    core_cells: np.ndarray
+    core_fractions: np.ndarray
     alg1_status: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
     alg1_inputs: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     alg1_evaluations: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint16))
     full_depth: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
     full_status: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
     full_inputs: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    full_core_status: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
+    full_core_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
+    full_core_fractions: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint16))
     full_achieved: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     full_desired: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     slow_outputs: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
@@ -105,6 +111,7 @@ def parse_results(data: bytes) -> DeviceResults:
         n = c["N_TARGETS"]
         desired, status, inputs, achieved = np.zeros(n, np.float32), np.zeros(n, np.uint8), np.zeros(n, np.float32), np.zeros(n, np.float32)
         depth = np.zeros(n, np.uint8)
+        core_status, core_cells, core_fractions = np.zeros(n, np.uint8), np.zeros(n, np.uint8), np.zeros(n, np.uint16)
         a_status, a_inputs, a_evals = [], [], []
         for i in range(n):
             (desired[i],) = take("<f")
@@ -113,8 +120,9 @@ def parse_results(data: bytes) -> DeviceResults:
                 a_status.append(st)
                 a_inputs.append(v)
                 a_evals.append(ev)
-            status[i], inputs[i], achieved[i], depth[i] = take("<BffB")
-        full = [take("<BBfff") for _ in range(c["N_FULL"])]
+            status[i], inputs[i], core_status[i], core_cells[i], core_fractions[i], achieved[i], depth[i] = \
+                take("<BfBBHfB")
+        full = [take("<BBfBBHff") for _ in range(c["N_FULL"])]
         slow, slow_re = [], []
         for i in range(c["N_SLOW"]):
             slow.append(take("<f")[0])
@@ -122,9 +130,10 @@ def parse_results(data: bytes) -> DeviceResults:
                 slow_re.append(take("<f")[0])
         configs.append(DeviceConfigResult(
             levels, case, top, bottom, steps, recomputed, depth_max, merges, desired, status, inputs, achieved, depth,
+            core_status, core_cells, core_fractions,
             np.array(a_status, np.uint8), np.array(a_inputs, np.float32), np.array(a_evals, np.uint16),
             *[np.array([f[i] for f in full], dtype) for i, dtype in
-              enumerate((np.uint8, np.uint8, np.float32, np.float32, np.float32))],
+              enumerate((np.uint8, np.uint8, np.float32, np.uint8, np.uint8, np.uint16, np.float32, np.float32))],
             np.array(slow, np.float32), np.array(slow_re, np.float32)))
     if pos != len(data):
         raise ValueError(f"result stream has {len(data) - pos} bytes after the last configuration")

@@ -31,6 +31,9 @@ _Static_assert(TSA_PREISACH_FRACTION_ONE == 65535L && (long)TSA_PREISACH_MAX_LEV
 #define COUNT_FULL_SCALE 536870912.0f /* 2^29 */
 #define COUNT_LIMIT 1073741824L       /* 2^30: desired outputs are clamped here before conversion */
 #define BIAS_FAR INT32_MIN            /* bias_counts: the bias is not within +-2^28 counts */
+/* tsa_preisach_position_scaled: origin + (cell + f) edge stays below 2^31 for cell < 32 */
+#define POSITION_ORIGIN_LIMIT 1073741824L /* 2^30 */
+#define POSITION_EDGE_LIMIT 33554431L     /* 2^25 - 1 */
 
 /* The hot helpers must inline (-Os would call them: ~20 cycles a call on the AVR). */
 #if defined(__GNUC__)
@@ -620,43 +623,54 @@ HOT_INLINE int32_t col_value(const int32_t *row0, const int32_t *row1, int c, in
  * will leave it (two entries below the top dropped), without copying it. */
 HOT_INLINE int slot(int j, int n, int top) { return j == n - 1 ? top : j; }
 
-/* The input of a position (cell, fraction f / 65535), kept inside [lo, hi] against rounding. */
-static float input_at(const tsa_preisach_table_t *t, int cell, uint16_t f, float lo, float hi)
+/* Ends of the segment a result may lie in, for the float wrapper's clamp: a stack index
+ * (0-based), or the plane's limits. */
+#define SEG_MIN 254u /* i_min */
+#define SEG_MAX 255u /* i_max */
+
+typedef struct {
+    uint8_t lo, hi;
+} segment_t;
+
+HOT_INLINE void set_position(tsa_preisach_position_t *p, uint8_t cell, uint16_t f)
 {
-    return clamp_keyed(t->node_inputs[cell] + (float)f * t->fraction_edge, lo, hi);
+    p->cell = cell;
+    p->reserved = 0;
+    p->fraction = f;
 }
 
 /* Rising move to want (counts). */
-static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s, int n, int top,
-                                   int32_t top_output, int32_t want, float *input)
+static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s, uint8_t n,
+                                   uint8_t top, int32_t top_output, int32_t want, tsa_preisach_position_t *pos,
+                                   segment_t *seg)
 {
-    int a = (n & 1) ? n - 1 : n; /* 1-based index of the minimum e_a the move rises from */
-    int cy, clo, chi, found, rx, lo_j, fixed_j = 0, below_r = -1, above_r = -1;
+    uint8_t a = (n & 1) ? (uint8_t)(n - 1) : n; /* 1-based index of the minimum e_a the move rises from */
+    uint8_t cy, clo, chi, found, rx, lo_j, hi_j, fixed_j = 0, below_r = 255u, above_r = 255u;
     uint16_t fy, fx;
     int32_t base, target, tri, below_g = 0, above_g = 0, fixed_corr = 0;
-    float lo_v, hi_v;
     /* Segments end at the older maxima e_(a-1) with output U_(a-1): a scan of comparisons. */
-    while (a >= 2 && want > s->outputs[a - 2]) a -= 2;
+    while (a >= 2 && want > s->outputs[a - 2]) a = (uint8_t)(a - 2);
     if (a >= 2) {
-        chi = s->cells[a - 2];
-        hi_v = s->extrema[a - 2];
+        hi_j = (uint8_t)(a - 2);
+        chi = s->cells[hi_j];
     } else {
         if (want > t->total) {
-            *input = t->i_max;
+            set_position(pos, (uint8_t)(t->levels - 1), FRAC_TOP);
+            seg->lo = seg->hi = SEG_MAX;
             return TSA_ERR_UNREACHABLE;
         }
-        chi = t->levels - 1;
-        hi_v = t->i_max;
+        hi_j = SEG_MAX;
+        chi = (uint8_t)(t->levels - 1);
     }
-    lo_j = slot((a < n) ? a : n - 1, n, top); /* e_(a+1), or e_n = e_a when the move starts at a minimum */
+    /* e_(a+1), or e_n = e_a when the move starts at a minimum */
+    lo_j = (uint8_t)slot((a < n) ? a : n - 1, n, top);
     clo = s->cells[lo_j];
-    lo_v = s->extrema[lo_j];
     if (a == 0) {
         cy = 0;
         fy = 0;
         base = -t->total;
     } else {
-        fixed_j = slot(a - 1, n, top);
+        fixed_j = (uint8_t)slot(a - 1, n, top);
         cy = s->cells[fixed_j];
         fy = s->fractions[fixed_j];
         fixed_corr = s->corrections[fixed_j];
@@ -693,7 +707,7 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
         }
         found = hi8;
     }
-    rx = found - 1; /* the row cell holding the solution */
+    rx = (uint8_t)(found - 1); /* the row cell holding the solution */
     tri = diag_mass(t, rx);
     if (rx == cy) { /* same diagonal cell as e_a: F = T (fx - fy)^2 */
         uint32_t x = (uint32_t)fy + solve_cell(tri, 0, target + fixed_corr);
@@ -703,37 +717,43 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
         int32_t g1 = (above_r == rx + 1) ? above_g : row_value(t, rx + 1, cy, fy);
         fx = solve_cell(tri, g1 - g0 - tri, target - g0);
     }
-    *input = input_at(t, rx, fx, lo_v, hi_v); /* rounding must not leave the segment (nor the range) */
+    /* rounding must not leave the segment */
+    if (rx == clo && fx < s->fractions[lo_j]) fx = s->fractions[lo_j];
+    if (hi_j != SEG_MAX && rx == chi && fx > s->fractions[hi_j]) fx = s->fractions[hi_j];
+    set_position(pos, rx, fx);
+    seg->lo = lo_j;
+    seg->hi = hi_j;
     return TSA_OK;
 }
 
 /* Falling move to want (counts). */
-static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s, int n, int top,
-                                    int32_t top_output, int32_t want, float *input)
+static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s, uint8_t n,
+                                    uint8_t top, int32_t top_output, int32_t want, tsa_preisach_position_t *pos,
+                                    segment_t *seg)
 {
-    int b = (n & 1) ? n : n - 1; /* 1-based index of the maximum e_b the move falls from */
-    int rx, clow, cup, found, cy, up_j, fixed_j, above_c = -1, below_c = -1;
+    uint8_t b = (n & 1) ? n : (uint8_t)(n - 1); /* 1-based index of the maximum e_b the move falls from */
+    uint8_t rx, clow, cup, found, cy, up_j, low_j, fixed_j, above_c = 255u, below_c = 255u;
     uint16_t fx, fy;
     int32_t target, tri, above_h = 0, below_h = 0;
-    float low_v, up_v;
     const int32_t *row0, *row1;
     /* Segments end at the older minima e_(b-1) with output U_(b-1). */
-    while (b >= 3 && want < s->outputs[b - 2]) b -= 2;
+    while (b >= 3 && want < s->outputs[b - 2]) b = (uint8_t)(b - 2);
     if (b >= 3) {
-        clow = s->cells[b - 2];
-        low_v = s->extrema[b - 2];
+        low_j = (uint8_t)(b - 2);
+        clow = s->cells[low_j];
     } else {
         if (want < s->floor_output) {
-            *input = t->i_min;
+            set_position(pos, t->expanded_columns, 0); /* i_min is node m */
+            seg->lo = seg->hi = SEG_MIN;
             return TSA_ERR_UNREACHABLE;
         }
-        clow = t->expanded_columns; /* i_min is node m */
-        low_v = t->i_min;
+        low_j = SEG_MIN;
+        clow = t->expanded_columns;
     }
-    up_j = slot((b < n) ? b : n - 1, n, top); /* e_(b+1), or e_n = e_b when the move starts at a maximum */
+    /* e_(b+1), or e_n = e_b when the move starts at a maximum */
+    up_j = (uint8_t)slot((b < n) ? b : n - 1, n, top);
     cup = s->cells[up_j];
-    up_v = s->extrema[up_j];
-    fixed_j = slot(b - 1, n, top);
+    fixed_j = (uint8_t)slot(b - 1, n, top);
     rx = s->cells[fixed_j];
     fx = s->fractions[fixed_j];
     /* u(v) = U_b - 2 F(e_b, v); F(e_b, y_c) = lerp(node(rx, c), node(rx + 1, c), fx) + corr. */
@@ -742,10 +762,10 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
     row1 = &t->everett[row_start(rx + 1)]; /* node(rx + 1, c) = row1[c] */
     /* Largest column node c in (low, up] still reaching the target (decreasing in c). */
     {
-        uint8_t lo8 = (uint8_t)clow, hi8 = (uint8_t)cup, rx8 = (uint8_t)rx;
+        uint8_t lo8 = clow, hi8 = cup;
         while (lo8 < hi8) { /* invariant: the answer is in [lo8, hi8] (lo8 = clow: none above) */
             uint8_t c = (uint8_t)((lo8 + hi8 + 1) >> 1);
-            int32_t k0 = (c < rx8) ? row0[c] : 0, k1 = row1[c];
+            int32_t k0 = (c < rx) ? row0[c] : 0, k1 = row1[c];
             if (k0 >= target && k1 >= target) {
                 lo8 = c;
             } else if (k0 < target && k1 < target) {
@@ -775,7 +795,12 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
         int32_t h1 = (below_c == cy + 1) ? below_h : col_value(row0, row1, cy + 1, rx, fx);
         fy = solve_cell(-tri, h0 - h1 + tri, h0 - target);
     }
-    *input = input_at(t, cy, fy, low_v, up_v);
+    /* rounding must not leave the segment */
+    if (low_j != SEG_MIN && cy == clow && fy < s->fractions[low_j]) fy = s->fractions[low_j];
+    if (cy == cup && fy > s->fractions[up_j]) fy = s->fractions[up_j];
+    set_position(pos, cy, fy);
+    seg->lo = low_j;
+    seg->hi = up_j;
     return TSA_OK;
 }
 
@@ -805,20 +830,26 @@ static int32_t counts_of(const tsa_preisach_table_t *t, float desired)
     return w > COUNT_LIMIT ? COUNT_LIMIT : (w < -COUNT_LIMIT ? -COUNT_LIMIT : w);
 }
 
-tsa_status_t tsa_preisach_inverse(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state,
-                                  float desired, float *input)
+tsa_status_t tsa_preisach_counts_of(const tsa_preisach_table_t *table, float desired, int32_t *counts)
 {
-    int n, top, dir, reversal;
-    int32_t want, top_output;
-    if (table == NULL || state == NULL || input == NULL) return TSA_ERR_NULL;
-    if (!table->ready || !state_valid(state)) return TSA_ERR_STATE;
+    if (table == NULL || counts == NULL) return TSA_ERR_NULL;
+    if (!table->ready) return TSA_ERR_STATE;
     if (!is_finite(desired)) return TSA_ERR_NAN;
-    n = state->count;
-    top = n - 1;
-    top_output = state->outputs[top];
-    want = counts_of(table, desired);
+    *counts = counts_of(table, desired);
+    return TSA_OK;
+}
+
+/* The integer inverse (tables and state checked by the caller; |want| <= 2^30). */
+static tsa_status_t inverse_core(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state, int32_t want,
+                                 tsa_preisach_position_t *pos, segment_t *seg)
+{
+    uint8_t n = state->count, top = (uint8_t)(n - 1);
+    int8_t dir;
+    int reversal;
+    int32_t top_output = state->outputs[top];
     if (want == top_output) {
-        *input = state->extrema[top];
+        set_position(pos, state->cells[top], state->fractions[top]);
+        seg->lo = seg->hi = top;
         return TSA_OK;
     }
     dir = want > top_output ? 1 : -1;
@@ -840,13 +871,88 @@ tsa_status_t tsa_preisach_inverse(const tsa_preisach_table_t *table, const tsa_p
         }
         if (want == top_output || (want > top_output ? 1 : -1) != dir) {
             /* the target lies in the jump the merge makes */
-            *input = state->extrema[top];
+            set_position(pos, state->cells[top], state->fractions[top]);
+            seg->lo = seg->hi = top;
             return TSA_ERR_UNREACHABLE;
         }
-        n -= 2;
+        n = (uint8_t)(n - 2);
     }
-    return dir > 0 ? inverse_rising(table, state, n, top, top_output, want, input)
-                   : inverse_falling(table, state, n, top, top_output, want, input);
+    return dir > 0 ? inverse_rising(table, state, n, top, top_output, want, pos, seg)
+                   : inverse_falling(table, state, n, top, top_output, want, pos, seg);
+}
+
+tsa_status_t tsa_preisach_inverse_counts(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state,
+                                         int32_t desired_counts, tsa_preisach_position_t *position)
+{
+    segment_t seg;
+    if (table == NULL || state == NULL || position == NULL) return TSA_ERR_NULL;
+    if (!table->ready || !state_valid(state)) return TSA_ERR_STATE;
+    if (desired_counts > COUNT_LIMIT || desired_counts < -COUNT_LIMIT) return TSA_ERR_RANGE;
+    return inverse_core(table, state, desired_counts, position, &seg);
+}
+
+HOT_INLINE float input_of_position(const tsa_preisach_table_t *t, const tsa_preisach_position_t *p)
+{
+    return t->node_inputs[p->cell] + (float)p->fraction * t->fraction_edge;
+}
+
+tsa_status_t tsa_preisach_input_of(const tsa_preisach_table_t *table, const tsa_preisach_position_t *position,
+                                   float *input)
+{
+    if (table == NULL || position == NULL || input == NULL) return TSA_ERR_NULL;
+    if (!table->ready) return TSA_ERR_STATE;
+    if (position->cell >= table->levels) return TSA_ERR_RANGE;
+    *input = input_of_position(table, position);
+    return TSA_OK;
+}
+
+tsa_status_t tsa_preisach_position_scaled(const tsa_preisach_position_t *position, int32_t origin, int32_t edge,
+                                          int32_t *value)
+{
+    int32_t whole;
+    if (position == NULL || value == NULL) return TSA_ERR_NULL;
+    if (position->cell >= TSA_PREISACH_MAX_LEVELS) return TSA_ERR_RANGE;
+    if (origin > POSITION_ORIGIN_LIMIT || origin < -POSITION_ORIGIN_LIMIT || edge > POSITION_EDGE_LIMIT ||
+        edge < -POSITION_EDGE_LIMIT)
+        return TSA_ERR_RANGE;
+    /* cell * edge by shifts and adds of the 5 bits of the cell (no 32 x 32-bit library multiply) */
+    {
+        uint8_t c = position->cell;
+        int32_t e = edge;
+        whole = 0;
+        while (c != 0) {
+            if (c & 1u) whole += e;
+            e += e;
+            c >>= 1;
+        }
+    }
+    *value = origin + whole + mul_frac(edge, position->fraction);
+    return TSA_OK;
+}
+
+/* The segment end e as an input (a stack entry, or a plane limit). */
+static float segment_end(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s, uint8_t e)
+{
+    return e == SEG_MAX ? t->i_max : (e == SEG_MIN ? t->i_min : s->extrema[e]);
+}
+
+tsa_status_t tsa_preisach_inverse(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state,
+                                  float desired, float *input)
+{
+    tsa_preisach_position_t pos;
+    segment_t seg;
+    tsa_status_t st;
+    if (table == NULL || state == NULL || input == NULL) return TSA_ERR_NULL;
+    if (!table->ready || !state_valid(state)) return TSA_ERR_STATE;
+    if (!is_finite(desired)) return TSA_ERR_NAN;
+    st = inverse_core(table, state, counts_of(table, desired), &pos, &seg);
+    if (seg.lo == seg.hi) { /* a limit or the current extremum: exactly */
+        *input = segment_end(table, state, seg.lo);
+    } else { /* float rounding of the position must not leave the segment (nor the range) */
+        *input = clamp_keyed(input_of_position(table, &pos), segment_end(table, state, seg.lo),
+                             segment_end(table, state, seg.hi));
+    }
+    return st;
 }
 
 /* ---- Algorithm 1 (iterative reference) -------------------------------------------------- */

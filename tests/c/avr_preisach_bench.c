@@ -12,17 +12,20 @@
  * inverses (same states and targets) are marked 31 instead of 19. Id 34+k: the exact inverse at a
  * full stack (32 extrema) to a reversal target, where the merge the update will make is taken
  * into account (a state copy and a second solve): N_FULL calls per configuration. Id 1 is the
- * marker overhead. Id 38+k: tsa_preisach_step along a slow random walk (N_SLOW steps of up to
+ * marker overhead. After every exact inverse (random and full-stack targets) the integer core on
+ * the same state and target: id 50+k tsa_preisach_counts_of (the desired output in counts), id
+ * 42+k tsa_preisach_inverse_counts at the random targets, 46+k at the full-stack ones. Id 38+k: tsa_preisach_step along a slow random walk (N_SLOW steps of up to
  * 0.5 % of the range, direction kept for about 50 steps: a control loop's measured input).
  *
  * Byte stream (little-endian): "PB", sizeof table (u16), sizeof state (u16), then per
  * configuration: L (u8), case (u8), output range at i_max and i_min after a full sweep (2 f32),
  * N_STEPS step outputs (f32), N_STEPS / 8 recomputed outputs (f32), the largest stack depth
  * and merges of the step phase (u8, u8); N_TARGETS inverse records: desired (f32), status (u8),
- * input (f32), output after applying it (f32), stack depth before (u8); for configuration 1
+ * input (f32), integer core status (u8), cell (u8), fraction (u16), output after applying the
+ * input (f32), stack depth before (u8); for configuration 1
  * first N_ALG1 Algorithm 1 records: status (u8), input (f32), evaluations (u16); then N_FULL
- * full-stack records: stack depth (u8), status (u8), input (f32), output after applying it (f32),
- * desired (f32); then N_SLOW slow-walk step outputs (f32), each 16th followed by the recomputed
+ * full-stack records: stack depth (u8), status (u8), input (f32), integer core status (u8), cell
+ * (u8), fraction (u16), output after applying the input (f32), desired (f32); then N_SLOW slow-walk step outputs (f32), each 16th followed by the recomputed
  * output (f32). */
 #include <math.h>
 #include <stdint.h>
@@ -129,6 +132,20 @@ static tsa_preisach_table_t table;
 static tsa_preisach_state_t state;
 volatile uint8_t status_sink;
 
+/* The integer core on the same state and target: the conversion (marked conv_id) and the core
+ * (marked core_id); emits its status (u8), position cell (u8) and fraction (u16). */
+static void emit_integer_inverse(uint8_t conv_id, uint8_t core_id, float desired)
+{
+    int32_t counts = 0;
+    tsa_preisach_position_t pos = {0, 0, 0};
+    uint8_t st;
+    MARK(conv_id); status_sink = tsa_preisach_counts_of(&table, desired, &counts); MARK(0);
+    MARK(core_id); st = (uint8_t)tsa_preisach_inverse_counts(&table, &state, counts, &pos); MARK(0);
+    emit_byte(st);
+    emit_byte(pos.cell);
+    emit_u16(pos.fraction);
+}
+
 static void run_config(int k)
 {
     uint32_t rng = 12345UL + 7919UL * (uint32_t)k;
@@ -197,6 +214,7 @@ static void run_config(int k)
         }
         emit_byte(st);
         emit_f32(v);
+        emit_integer_inverse(50 + k, 42 + k, desired);
         (void)tsa_preisach_step(&state, &table, v, &y);
         emit_f32(y);
         emit_byte(depth);
@@ -236,6 +254,7 @@ static void run_config(int k)
         emit_byte(depth);
         emit_byte(st);
         emit_f32(v);
+        emit_integer_inverse(50 + k, 46 + k, desired);
         (void)tsa_preisach_step(&state, &table, v, &y);
         emit_f32(y);
         emit_f32(desired);

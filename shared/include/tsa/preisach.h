@@ -109,6 +109,14 @@ typedef struct {
     uint8_t reserved;
 } tsa_preisach_state_t;
 
+/* A plane position as the integer inverse gives it: cell + fraction / 65535 grid cells above
+ * i_lo, i.e. the input i_lo + (cell + fraction / 65535) l. */
+typedef struct {
+    uint8_t cell;             /* 0 .. L - 1 */
+    uint8_t reserved;
+    uint16_t fraction;        /* 0 .. TSA_PREISACH_FRACTION_ONE */
+} tsa_preisach_position_t;
+
 /* Tuning of the dissertation's Algorithm 1 (iterative inverse). */
 typedef struct {
     float step;               /* omega, 0 < omega < (i_max - i_lo) / L */
@@ -166,6 +174,30 @@ tsa_status_t tsa_preisach_output_per_cell(const tsa_preisach_params_t *params,
  * output jump of that merge). */
 tsa_status_t tsa_preisach_inverse(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state,
                                   float desired, float *input);
+
+/* The integer core of tsa_preisach_inverse, for the device's control tick (docs/hysteresis.md,
+ * section 4, "integer core"): the desired output already in the table's counts (from
+ * tsa_preisach_counts_of, once per setpoint), the result as a plane position (no float
+ * arithmetic at all). The position lies inside the segment of the move (between the extrema
+ * that bound it); the same statuses as tsa_preisach_inverse (TSA_ERR_UNREACHABLE: the position
+ * of i_max or i_min, or the current extremum at a full-stack jump). TSA_ERR_RANGE when
+ * |desired_counts| > 2^30. */
+tsa_status_t tsa_preisach_inverse_counts(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state,
+                                         int32_t desired_counts, tsa_preisach_position_t *position);
+
+/* A desired output in the table's counts, (desired - bias) / count_value, clamped to +-2^30
+ * (beyond every reachable output). TSA_ERR_NAN for a non-finite desired output. */
+tsa_status_t tsa_preisach_counts_of(const tsa_preisach_table_t *table, float desired, int32_t *counts);
+
+/* The input of a position, i_lo + (cell + fraction / 65535) l (TSA_ERR_RANGE: cell >= L). */
+tsa_status_t tsa_preisach_input_of(const tsa_preisach_table_t *table, const tsa_preisach_position_t *position,
+                                   float *input);
+
+/* origin + (cell + fraction / 65535) edge in the caller's integer units (e.g. encoder counts in
+ * Q8: origin = i_lo cpr 256, edge = l cpr 256), within one unit, by integer arithmetic only.
+ * TSA_ERR_RANGE unless |origin| <= 2^30, |edge| < 2^25 and cell < 32. */
+tsa_status_t tsa_preisach_position_scaled(const tsa_preisach_position_t *position, int32_t origin, int32_t edge,
+                                          int32_t *value);
 
 /* The dissertation's Algorithm 1 (reference for comparison): steps of omega with a quadratic
  * fit of the output change predicting the remaining step. *evaluations counts forward
