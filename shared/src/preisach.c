@@ -564,43 +564,36 @@ static float clamp_keyed(float x, float lo, float hi)
 
 /* The root f (f / 65535 in [0, 1]) of a f^2 + b f = d for a quadratic increasing on [0, 1] (b >= 0,
  * b + 2a >= 0), rounded to the nearest step: digit by digit, no division, no square root. With
- * delta = 2^-k the increase of q(f) = a f^2 + b f from f to f + delta is P + A,
- * P = (2 a f + b) delta, A = a delta^2; halving delta halves P and quarters A. Unrolled: the
- * digit is a constant, no loop counter. */
+ * delta = 2^-k the increase of q(f) = a f^2 + b f from f to f + delta is (2 a f + b) delta +
+ * a delta^2; scaled by 2^(k-1) that is Q + H with Q = a f + b / 2 (the half slope at f) and
+ * H = a 2^-(k+1), against the rest R scaled alike. A kept digit adds a 2^-k = 2H to Q; the next
+ * digit doubles R and halves H. Unrolled: the digit is a constant, no loop counter. */
 #define SOLVE_DIGIT(bit)                 \
     do {                                 \
-        int32_t inc_ = p + aa;           \
+        int32_t inc_ = q + h;            \
         if (inc_ <= rest) {              \
             rest -= inc_;                \
             f |= (bit);                  \
-            p += aa + aa;                \
+            q += h;                      \
+            q += h;                      \
         }                                \
-        p >>= 1;                         \
-        aa >>= 1;                        \
-        SHIFT_BARRIER(aa);               \
-        aa >>= 1;                        \
+        rest += rest;                    \
+        h >>= 1;                         \
     } while (0)
-
-/* Two single shifts, not gcc's shift loop (4 cycles a bit for an int32 on the AVR, no loop). */
-#if defined(__AVR__) && defined(__GNUC__)
-#define SHIFT_BARRIER(x) __asm__("" : "+r"(x))
-#else
-#define SHIFT_BARRIER(x) ((void)0)
-#endif
 
 HOT_INLINE uint16_t solve_cell(int32_t a, int32_t b, int32_t d)
 {
-    int32_t rest = d, p, aa;
+    int32_t rest = d, q, h;
     uint16_t f = 0;
     if (rest <= 0) return 0;
     if (a + b <= rest) return FRAC_TOP;
-    p = b >> 1; /* delta = 1/2 */
-    aa = a >> 2;
+    q = b >> 1; /* delta = 1/2 */
+    h = a >> 2;
     SOLVE_DIGIT(0x8000u); SOLVE_DIGIT(0x4000u); SOLVE_DIGIT(0x2000u); SOLVE_DIGIT(0x1000u);
     SOLVE_DIGIT(0x0800u); SOLVE_DIGIT(0x0400u); SOLVE_DIGIT(0x0200u); SOLVE_DIGIT(0x0100u);
     SOLVE_DIGIT(0x0080u); SOLVE_DIGIT(0x0040u); SOLVE_DIGIT(0x0020u); SOLVE_DIGIT(0x0010u);
     SOLVE_DIGIT(0x0008u); SOLVE_DIGIT(0x0004u); SOLVE_DIGIT(0x0002u); SOLVE_DIGIT(0x0001u);
-    if (rest > p + aa && f != 0xFFFFu) ++f; /* past half of the next step: round up */
+    if (rest > q + h && f != 0xFFFFu) ++f; /* past half of the next step: round up */
     return (uint16_t)(f - (f >> 15)); /* f / 65536 -> f / 65535 (to a step) */
 }
 
