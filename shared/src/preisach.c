@@ -616,6 +616,75 @@ HOT_INLINE int32_t col_value(const int32_t *row0, const int32_t *row1, int c, in
  * will leave it (two entries below the top dropped), without copying it. */
 HOT_INLINE int slot(int j, int n, int top) { return j == n - 1 ? top : j; }
 
+/* Interpolated node values a bisection computed (a probe whose two table values straddle the
+ * target), kept for the solve: below (value < target) and above (value >= target); 255: none. */
+typedef struct {
+    int32_t below_value, above_value;
+    uint8_t below, above;
+} probe_memo_t;
+
+/* Smallest row node r in [lo8, hi8] whose value lerp(node(r, cy), node(r, cy + 1), fy) reaches
+ * the target (hi8 when none below does); col = &everett[cy], so node(r, cy) = col[row_start(r)].
+ * The interpolant lies between its two nodes: most probes are decided by the two table values.
+ * 8-bit indices (the AVR's native width); out of line, so its loop keeps its values in registers. */
+NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uint8_t cy1, int32_t target, uint16_t fy,
+                              probe_memo_t *memo)
+{
+    memo->below = memo->above = 255u;
+    while (lo8 < hi8) { /* invariant: the answer is in [lo8, hi8] */
+        uint8_t r = (uint8_t)((lo8 + hi8) >> 1);
+        const int32_t *row = col + row_start(r);
+        int32_t k0 = row[0], k1 = (cy1 < r) ? row[1] : 0;
+        if (k0 >= target && k1 >= target) {
+            hi8 = r;
+        } else if (k0 < target && k1 < target) {
+            lo8 = (uint8_t)(r + 1);
+        } else {
+            int32_t g = lerp_counts(k0, k1, fy);
+            if (g >= target) {
+                memo->above = r;
+                memo->above_value = g;
+                hi8 = r;
+            } else {
+                memo->below = r;
+                memo->below_value = g;
+                lo8 = (uint8_t)(r + 1);
+            }
+        }
+    }
+    return hi8;
+}
+
+/* Largest column node c in [lo8, hi8] whose value lerp(node(rx, c), node(rx + 1, c), fx) still
+ * reaches the target (lo8 when none above does; the values fall with c); row0, row1: the table
+ * rows rx and rx + 1. */
+NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8_t lo8, uint8_t hi8, uint8_t rx,
+                                 int32_t target, uint16_t fx, probe_memo_t *memo)
+{
+    memo->below = memo->above = 255u;
+    while (lo8 < hi8) { /* invariant: the answer is in [lo8, hi8] */
+        uint8_t c = (uint8_t)((lo8 + hi8 + 1) >> 1);
+        int32_t k0 = (c < rx) ? row0[c] : 0, k1 = row1[c];
+        if (k0 >= target && k1 >= target) {
+            lo8 = c;
+        } else if (k0 < target && k1 < target) {
+            hi8 = (uint8_t)(c - 1);
+        } else {
+            int32_t h = lerp_counts(k0, k1, fx);
+            if (h >= target) {
+                memo->above = c;
+                memo->above_value = h;
+                lo8 = c;
+            } else {
+                memo->below = c;
+                memo->below_value = h;
+                hi8 = (uint8_t)(c - 1);
+            }
+        }
+    }
+    return lo8;
+}
+
 /* Ends of the segment a result may lie in, for the float wrapper's clamp: a stack index
  * (0-based), or the plane's limits. */
 #define SEG_MIN 254u /* i_min */
@@ -638,9 +707,10 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
                                    segment_t *seg)
 {
     uint8_t a = (n & 1) ? (uint8_t)(n - 1) : n; /* 1-based index of the minimum e_a the move rises from */
-    uint8_t cy, clo, chi, found, rx, lo_j, hi_j, fixed_j = 0, below_r = 255u, above_r = 255u;
+    uint8_t cy, clo, chi, found, rx, lo_j, hi_j, fixed_j = 0;
     uint16_t fy, fx;
-    int32_t base, target, tri, below_g = 0, above_g = 0, fixed_corr = 0;
+    int32_t base, target, tri, fixed_corr = 0;
+    probe_memo_t memo;
     /* Segments end at the older maxima e_(a-1) with output U_(a-1): a scan of comparisons. */
     while (a >= 2 && want > s->outputs[a - 2]) a = (uint8_t)(a - 2);
     if (a >= 2) {
@@ -671,43 +741,16 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
     }
     /* u(v) = U_a + 2 F(v, e_a); F(x_r, e_a) = lerp(node(r, cy), node(r, cy + 1), fy) + corr. */
     target = ((want - base) >> 1) - fixed_corr;
-    /* Smallest row node r in (lo, hi] reaching the target: bisection. The interpolant lies
-     * between its two nodes, so most probes are decided by the two node values. */
-    {
-        /* node(r, cy) is col[row_start(r)]; unsigned 8-bit indices (the AVR's native width) */
-        const int32_t *col = &t->everett[cy];
-        uint8_t lo8 = (uint8_t)(clo + 1), hi8 = (uint8_t)(chi + 1), cy1 = (uint8_t)(cy + 1);
-        while (lo8 < hi8) { /* invariant: the answer is in [lo8, hi8] (hi8: none below) */
-            uint8_t r = (uint8_t)((lo8 + hi8) >> 1);
-            const int32_t *row = col + row_start(r);
-            int32_t k0 = row[0], k1 = (cy1 < r) ? row[1] : 0;
-            if (k0 >= target && k1 >= target) { /* the interpolant lies between its two nodes */
-                hi8 = r;
-            } else if (k0 < target && k1 < target) {
-                lo8 = (uint8_t)(r + 1);
-            } else {
-                int32_t g = lerp_counts(k0, k1, fy);
-                if (g >= target) {
-                    above_r = r;
-                    above_g = g;
-                    hi8 = r;
-                } else {
-                    below_r = r;
-                    below_g = g;
-                    lo8 = (uint8_t)(r + 1);
-                }
-            }
-        }
-        found = hi8;
-    }
+    /* Smallest row node r in (lo, hi] reaching the target: bisection. */
+    found = bisect_rows(&t->everett[cy], (uint8_t)(clo + 1), (uint8_t)(chi + 1), (uint8_t)(cy + 1), target, fy, &memo);
     rx = (uint8_t)(found - 1); /* the row cell holding the solution */
     tri = diag_mass(t, rx);
     if (rx == cy) { /* same diagonal cell as e_a: F = T (fx - fy)^2 */
         uint32_t x = (uint32_t)fy + solve_cell(tri, 0, target + fixed_corr);
         fx = (uint16_t)(x > FRAC_TOP ? FRAC_TOP : x);
     } else {
-        int32_t g0 = (below_r == rx) ? below_g : row_value(t, rx, cy, fy);
-        int32_t g1 = (above_r == rx + 1) ? above_g : row_value(t, rx + 1, cy, fy);
+        int32_t g0 = (memo.below == rx) ? memo.below_value : row_value(t, rx, cy, fy);
+        int32_t g1 = (memo.above == rx + 1) ? memo.above_value : row_value(t, rx + 1, cy, fy);
         fx = solve_cell(tri, g1 - g0 - tri, target - g0);
     }
     /* rounding must not leave the segment */
@@ -725,9 +768,10 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
                                     segment_t *seg)
 {
     uint8_t b = (n & 1) ? n : (uint8_t)(n - 1); /* 1-based index of the maximum e_b the move falls from */
-    uint8_t rx, clow, cup, found, cy, up_j, low_j, fixed_j, above_c = 255u, below_c = 255u;
+    uint8_t rx, clow, cup, found, cy, up_j, low_j, fixed_j;
     uint16_t fx, fy;
-    int32_t target, tri, above_h = 0, below_h = 0;
+    int32_t target, tri;
+    probe_memo_t memo;
     const int32_t *row0, *row1;
     /* Segments end at the older minima e_(b-1) with output U_(b-1). */
     while (b >= 3 && want < s->outputs[b - 2]) b = (uint8_t)(b - 2);
@@ -754,38 +798,15 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
     row0 = &t->everett[row_start(rx)];     /* node(rx, c) = row0[c], c < rx */
     row1 = &t->everett[row_start(rx + 1)]; /* node(rx + 1, c) = row1[c] */
     /* Largest column node c in (low, up] still reaching the target (decreasing in c). */
-    {
-        uint8_t lo8 = clow, hi8 = cup;
-        while (lo8 < hi8) { /* invariant: the answer is in [lo8, hi8] (lo8 = clow: none above) */
-            uint8_t c = (uint8_t)((lo8 + hi8 + 1) >> 1);
-            int32_t k0 = (c < rx) ? row0[c] : 0, k1 = row1[c];
-            if (k0 >= target && k1 >= target) {
-                lo8 = c;
-            } else if (k0 < target && k1 < target) {
-                hi8 = (uint8_t)(c - 1);
-            } else {
-                int32_t h = lerp_counts(k0, k1, fx);
-                if (h >= target) {
-                    above_c = c;
-                    above_h = h;
-                    lo8 = c;
-                } else {
-                    below_c = c;
-                    below_h = h;
-                    hi8 = (uint8_t)(c - 1);
-                }
-            }
-        }
-        found = lo8;
-    }
+    found = bisect_columns(row0, row1, clow, cup, rx, target, fx, &memo);
     cy = found; /* the column cell holding the solution */
     tri = diag_mass(t, cy);
     if (cy == rx) { /* same diagonal cell as e_b: F = T (fx - fy)^2 */
         uint16_t d = solve_cell(tri, 0, target + s->corrections[fixed_j]);
         fy = (uint16_t)(d >= fx ? 0 : fx - d);
     } else {
-        int32_t h0 = (above_c == cy) ? above_h : col_value(row0, row1, cy, rx, fx);
-        int32_t h1 = (below_c == cy + 1) ? below_h : col_value(row0, row1, cy + 1, rx, fx);
+        int32_t h0 = (memo.above == cy) ? memo.above_value : col_value(row0, row1, cy, rx, fx);
+        int32_t h1 = (memo.below == cy + 1) ? memo.below_value : col_value(row0, row1, cy + 1, rx, fx);
         fy = solve_cell(-tri, h0 - h1 + tri, h0 - target);
     }
     /* rounding must not leave the segment */
