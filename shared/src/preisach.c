@@ -65,24 +65,77 @@ HOT_INLINE int32_t order_key(float x)
     return b;
 }
 
-/* d f / 65535 to within a count, for |d| < 2^30 and a fraction 0 <= f <= 65535: x = d f / 2^16
- * (rounded) from two 16 x 16-bit products (the AVR multiplies 8 x 8 bits in hardware; a 32 x
- * 32-bit product is a ~90-cycle library call), then x + x / 2^16 (65536 / 65535 = 1 + 2^-16 +
- * ...), so that f = 65535 gives d itself: the top of a cell is exact. */
+/* u f / 65535 to within a count, for 0 <= u < 2^30 and a fraction 0 <= f <= 65535: x = u f / 2^16
+ * rounded (bits 16..47 of u f + 2^15), then x + x / 2^16 rounded (65536 / 65535 = 1 + 2^-16 +
+ * ...), so that f = 65535 gives u itself: the top of a cell is exact. On the AVR eight 8 x 8-bit
+ * hardware multiplies (a 32 x 32-bit product is a ~90-cycle library call, a 16 x 16-bit one a
+ * ~25-cycle call); elsewhere two 16 x 16-bit products giving the same bits. */
+HOT_INLINE uint32_t mul_frac_unsigned(uint32_t u, uint16_t f)
+{
+#if defined(__AVR__) && defined(__GNUC__)
+    uint32_t x, y;
+    uint8_t t, z;
+    __asm__(
+        "clr %[z]\n\t"
+        "mul %A[u], %A[f]\n\t"   /* byte 1 = hi(u0 f0); byte 0 never carries */
+        "mov %[t], r1\n\t"
+        "mul %B[u], %B[f]\n\t"   /* bytes 2, 3 */
+        "movw %A[x], r0\n\t"
+        "mul %D[u], %B[f]\n\t"   /* bytes 4, 5 */
+        "movw %C[x], r0\n\t"
+        "mul %A[u], %B[f]\n\t"   /* bytes 1, 2 */
+        "add %[t], r0\n\t"
+        "adc %A[x], r1\n\t"
+        "adc %B[x], %[z]\n\t"
+        "adc %C[x], %[z]\n\t"
+        "adc %D[x], %[z]\n\t"
+        "mul %B[u], %A[f]\n\t"   /* bytes 1, 2 */
+        "add %[t], r0\n\t"
+        "adc %A[x], r1\n\t"
+        "adc %B[x], %[z]\n\t"
+        "adc %C[x], %[z]\n\t"
+        "adc %D[x], %[z]\n\t"
+        "mul %C[u], %A[f]\n\t"   /* bytes 2, 3 */
+        "add %A[x], r0\n\t"
+        "adc %B[x], r1\n\t"
+        "adc %C[x], %[z]\n\t"
+        "adc %D[x], %[z]\n\t"
+        "mul %C[u], %B[f]\n\t"   /* bytes 3, 4 */
+        "add %B[x], r0\n\t"
+        "adc %C[x], r1\n\t"
+        "adc %D[x], %[z]\n\t"
+        "mul %D[u], %A[f]\n\t"   /* bytes 3, 4 */
+        "add %B[x], r0\n\t"
+        "adc %C[x], r1\n\t"
+        "adc %D[x], %[z]\n\t"
+        "clr r1\n\t"
+        "lsl %[t]\n\t"           /* + 2^15: a carry into byte 2 when bit 15 is set */
+        "adc %A[x], r1\n\t"
+        "adc %B[x], r1\n\t"
+        "adc %C[x], r1\n\t"
+        "adc %D[x], r1\n\t"
+        "movw %A[y], %A[x]\n\t"  /* y = x + (x + 2^15) / 2^16 */
+        "movw %C[y], %C[x]\n\t"
+        "mov %[t], %B[x]\n\t"
+        "lsl %[t]\n\t"
+        "adc %A[y], %C[x]\n\t"
+        "adc %B[y], %D[x]\n\t"
+        "adc %C[y], r1\n\t"
+        "adc %D[y], r1\n\t"
+        : [x] "=&r"(x), [y] "=&r"(y), [t] "=&r"(t), [z] "=&r"(z)
+        : [u] "r"(u), [f] "r"(f)
+        : "r0", "r1");
+    return y;
+#else
+    uint32_t x = (u >> FRAC_BITS) * f + (((u & 0xFFFFu) * (uint32_t)f + (1UL << (FRAC_BITS - 1))) >> FRAC_BITS);
+    return x + ((x + (1UL << (FRAC_BITS - 1))) >> FRAC_BITS);
+#endif
+}
+
+/* d f / 65535 to within a count for |d| < 2^30, rounded symmetrically (sign and magnitude). */
 HOT_INLINE int32_t mul_frac(int32_t d, uint16_t f)
 {
-    int16_t hi = (int16_t)(d >> 16);
-    uint16_t lo = (uint16_t)d, ff = f;
-    int32_t high;
-    uint32_t low;
-#if defined(__AVR__) && defined(__GNUC__)
-    /* 16-bit operands as such (else gcc widens them and calls the 32 x 32-bit multiply) */
-    __asm__("" : "+r"(hi), "+r"(lo), "+r"(ff));
-#endif
-    high = (int32_t)hi * (int32_t)ff;
-    low = (uint32_t)lo * ff;
-    high += (int32_t)((low + (1UL << (FRAC_BITS - 1))) >> FRAC_BITS);
-    return high + (int32_t)((high + (int32_t)(1L << (FRAC_BITS - 1))) >> FRAC_BITS);
+    return d >= 0 ? (int32_t)mul_frac_unsigned((uint32_t)d, f) : -(int32_t)mul_frac_unsigned((uint32_t)-d, f);
 }
 
 /* (1 - f) a + f b with a fraction f / 65535. */
