@@ -676,66 +676,88 @@ typedef struct {
     uint8_t below, above;
 } probe_memo_t;
 
-/* Smallest row node r in [lo8, hi8] whose value lerp(node(r, cy), node(r, cy + 1), fy) reaches
- * the target (hi8 when none below does); col = &everett[cy], so node(r, cy) = col[row_start(r)].
- * The interpolant lies between its two nodes: most probes are decided by the two table values.
- * 8-bit indices (the AVR's native width); out of line, so its loop keeps its values in registers. */
+/* Smallest row node r in [lo8, hi8] whose value g(r) = lerp(node(r, cy), node(r, cy + 1), fy)
+ * reaches the target (hi8 when none below does); col = &everett[cy], so node(r, cy) =
+ * col[row_start(r)]. All three are rising in r and node(r, cy + 1) <= g(r) <= node(r, cy) (for
+ * cy >= m, or fy = 0: g = node(r, cy)), so the answer lies between the first row whose node(r, cy)
+ * reaches the target and the first whose node(r, cy + 1) does: two bisections of one compare a
+ * probe, then one over the interpolant in the (short) range between. 8-bit indices (the AVR's
+ * native width). */
 NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uint8_t cy1, int32_t target, uint16_t fy,
                               probe_memo_t *memo)
 {
+    uint8_t lo = lo8, hi = hi8;
     memo->below = memo->above = 255u;
-    while (lo8 < hi8) { /* invariant: the answer is in [lo8, hi8] */
-        uint8_t r = (uint8_t)((lo8 + hi8) >> 1);
+    while (lo < hi) {
+        uint8_t r = (uint8_t)((lo + hi) >> 1);
+        if (col[row_start(r)] >= target) hi = r;
+        else lo = (uint8_t)(r + 1);
+    }
+    if (fy == 0) return lo;
+    lo8 = lo;
+    hi = hi8;
+    while (lo < hi) {
+        uint8_t r = (uint8_t)((lo + hi) >> 1);
+        if (cy1 < r && col[row_start(r) + 1u] >= target) hi = r;
+        else lo = (uint8_t)(r + 1);
+    }
+    hi8 = lo;
+    lo = lo8;
+    hi = hi8;
+    while (lo < hi) { /* invariant: the answer is in [lo, hi] */
+        uint8_t r = (uint8_t)((lo + hi) >> 1);
         const int32_t *row = col + row_start(r);
-        int32_t k0 = row[0], k1 = (cy1 < r) ? row[1] : 0;
-        if (k0 >= target && k1 >= target) {
-            hi8 = r;
-        } else if (k0 < target && k1 < target) {
-            lo8 = (uint8_t)(r + 1);
+        int32_t g = lerp_counts(row[0], (cy1 < r) ? row[1] : 0, fy);
+        if (g >= target) {
+            memo->above = r;
+            memo->above_value = g;
+            hi = r;
         } else {
-            int32_t g = lerp_counts(k0, k1, fy);
-            if (g >= target) {
-                memo->above = r;
-                memo->above_value = g;
-                hi8 = r;
-            } else {
-                memo->below = r;
-                memo->below_value = g;
-                lo8 = (uint8_t)(r + 1);
-            }
+            memo->below = r;
+            memo->below_value = g;
+            lo = (uint8_t)(r + 1);
         }
     }
-    return hi8;
+    return hi;
 }
 
-/* Largest column node c in [lo8, hi8] whose value lerp(node(rx, c), node(rx + 1, c), fx) still
- * reaches the target (lo8 when none above does; the values fall with c); row0, row1: the table
- * rows rx and rx + 1. */
+/* Largest column node c in [lo8, hi8] whose value h(c) = lerp(node(rx, c), node(rx + 1, c), fx)
+ * still reaches the target (lo8 when none above does); row0, row1: the table rows rx and rx + 1.
+ * All three fall with c and node(rx, c) <= h(c) <= node(rx + 1, c): as bisect_rows. */
 NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8_t lo8, uint8_t hi8, uint8_t rx,
                                  int32_t target, uint16_t fx, probe_memo_t *memo)
 {
+    uint8_t lo = lo8, hi = hi8;
     memo->below = memo->above = 255u;
-    while (lo8 < hi8) { /* invariant: the answer is in [lo8, hi8] */
-        uint8_t c = (uint8_t)((lo8 + hi8 + 1) >> 1);
-        int32_t k0 = (c < rx) ? row0[c] : 0, k1 = row1[c];
-        if (k0 >= target && k1 >= target) {
-            lo8 = c;
-        } else if (k0 < target && k1 < target) {
-            hi8 = (uint8_t)(c - 1);
+    while (lo < hi) { /* largest c with node(rx + 1, c) >= target: an upper bound */
+        uint8_t c = (uint8_t)((lo + hi + 1) >> 1);
+        if (row1[c] >= target) lo = c;
+        else hi = (uint8_t)(c - 1);
+    }
+    if (fx == FRAC_TOP) return lo;
+    hi8 = lo;
+    lo = lo8;
+    hi = hi8;
+    while (lo < hi) { /* largest c with node(rx, c) >= target: a lower bound */
+        uint8_t c = (uint8_t)((lo + hi + 1) >> 1);
+        if (c < rx && row0[c] >= target) lo = c;
+        else hi = (uint8_t)(c - 1);
+    }
+    hi = hi8;
+    while (lo < hi) { /* invariant: the answer is in [lo, hi] */
+        uint8_t c = (uint8_t)((lo + hi + 1) >> 1);
+        int32_t h = lerp_counts((c < rx) ? row0[c] : 0, row1[c], fx);
+        if (h >= target) {
+            memo->above = c;
+            memo->above_value = h;
+            lo = c;
         } else {
-            int32_t h = lerp_counts(k0, k1, fx);
-            if (h >= target) {
-                memo->above = c;
-                memo->above_value = h;
-                lo8 = c;
-            } else {
-                memo->below = c;
-                memo->below_value = h;
-                hi8 = (uint8_t)(c - 1);
-            }
+            memo->below = c;
+            memo->below_value = h;
+            hi = (uint8_t)(c - 1);
         }
     }
-    return lo8;
+    return lo;
 }
 
 /* Ends of the segment a result may lie in, for the float wrapper's clamp: a stack index
@@ -764,8 +786,19 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
     uint16_t fy, fx;
     int32_t base, target, tri, fixed_corr = 0;
     probe_memo_t memo;
-    /* Segments end at the older maxima e_(a-1) with output U_(a-1): a scan of comparisons. */
-    while (a >= 2 && want > s->outputs[a - 2]) a = (uint8_t)(a - 2);
+    /* Segments end at the older maxima e_(a-1), e_(a-3), ... whose outputs U rise down the
+     * stack (each is a larger input on the rising move): the first the target does not pass, by
+     * bisection over the pairs (a full stack has 15). */
+    {
+        uint8_t lo = 0, hi = (uint8_t)(a >> 1); /* pairs passed: hi = all (the move reaches i_max) */
+        if (hi != 0 && want <= s->outputs[a - 2]) hi = 0; /* the usual case: the first */
+        while (lo < hi) {
+            uint8_t mid = (uint8_t)((lo + hi) >> 1);
+            if (want > s->outputs[a - 2u * mid - 2u]) lo = (uint8_t)(mid + 1);
+            else hi = mid;
+        }
+        a = (uint8_t)(a - 2u * lo);
+    }
     if (a >= 2) {
         hi_j = (uint8_t)(a - 2);
         chi = s->cells[hi_j];
@@ -826,8 +859,18 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
     int32_t target, tri;
     probe_memo_t memo;
     const int32_t *row0, *row1;
-    /* Segments end at the older minima e_(b-1) with output U_(b-1). */
-    while (b >= 3 && want < s->outputs[b - 2]) b = (uint8_t)(b - 2);
+    /* Segments end at the older minima e_(b-1), e_(b-3), ... whose outputs fall down the stack:
+     * as for the rising move. */
+    {
+        uint8_t lo = 0, hi = (uint8_t)((b - 1) >> 1);
+        if (hi != 0 && want >= s->outputs[b - 2]) hi = 0; /* the usual case: the first */
+        while (lo < hi) {
+            uint8_t mid = (uint8_t)((lo + hi) >> 1);
+            if (want < s->outputs[b - 2u * mid - 2u]) lo = (uint8_t)(mid + 1);
+            else hi = mid;
+        }
+        b = (uint8_t)(b - 2u * lo);
+    }
     if (b >= 3) {
         low_j = (uint8_t)(b - 2);
         clow = s->cells[low_j];
@@ -906,6 +949,24 @@ tsa_status_t tsa_preisach_counts_of(const tsa_preisach_table_t *table, float des
     return TSA_OK;
 }
 
+/* The top's prefix output once the update's overflow merge has dropped the innermost loop
+ * (e_(n-2), e_(n-1)) of a full stack: e_n then sits on e_(n-3). Out of line: rare. */
+NO_INLINE int32_t merged_top_output(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state)
+{
+    int top = TSA_PREISACH_MAX_EXTREMA - 1;
+    int j = TSA_PREISACH_MAX_EXTREMA - 3; /* 0-based index of e_(n-2), the new place of e_n */
+    int below = j - 1;
+    int32_t f;
+    if ((j & 1) == 0) {
+        f = everett_cached(table, state->cells[top], state->fractions[top], state->corrections[top],
+                           state->cells[below], state->fractions[below], state->corrections[below]);
+        return state->outputs[below] + 2 * f;
+    }
+    f = everett_cached(table, state->cells[below], state->fractions[below], state->corrections[below],
+                       state->cells[top], state->fractions[top], state->corrections[top]);
+    return state->outputs[below] - 2 * f;
+}
+
 /* The integer inverse (tables and state checked by the caller; |want| <= 2^30). */
 static tsa_status_t inverse_core(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state, int32_t want,
                                  tsa_preisach_position_t *pos, segment_t *seg)
@@ -924,18 +985,7 @@ static tsa_status_t inverse_core(const tsa_preisach_table_t *table, const tsa_pr
     if (reversal && n == TSA_PREISACH_MAX_EXTREMA) {
         /* The update will first merge the innermost loop (e_(n-2), e_(n-1)) away: invert that
          * stack, whose top e_n sits on e_(n-3) with a new prefix output. */
-        int j = n - 3; /* 0-based index of e_(n-2), the new place of e_n */
-        int below = j - 1;
-        int32_t f;
-        if ((j & 1) == 0) {
-            f = everett_cached(table, state->cells[top], state->fractions[top], state->corrections[top],
-                               state->cells[below], state->fractions[below], state->corrections[below]);
-            top_output = state->outputs[below] + 2 * f;
-        } else {
-            f = everett_cached(table, state->cells[below], state->fractions[below], state->corrections[below],
-                               state->cells[top], state->fractions[top], state->corrections[top]);
-            top_output = state->outputs[below] - 2 * f;
-        }
+        top_output = merged_top_output(table, state);
         if (want == top_output || (want > top_output ? 1 : -1) != dir) {
             /* the target lies in the jump the merge makes */
             set_position(pos, state->cells[top], state->fractions[top]);
