@@ -453,3 +453,132 @@ def test_lut_breakpoints_lie_on_the_stroke():
         c, t = breakpoint(lut, k)
         assert stroke_fwd(s, [t])[0] == pytest.approx(c, abs=2e-6)
     assert lib.tsa_coil_lut_breakpoint(lut, lut.n_points, ffi.new("float *"), ffi.new("float *")) == lib.TSA_ERR_RANGE
+
+
+# --------------------------------------------------------------------------- fixed-point lookup
+
+
+def fixed_for(lut):
+    fixed = ffi.new("tsa_coil_lut_fixed_t *")
+    return lib.tsa_coil_lut_fixed_init(fixed, lut), fixed
+
+
+def fixed_units(fixed, c):
+    u = ffi.new("uint32_t *")
+    st = lib.tsa_coil_lut_fixed_units(fixed, float(c), u)
+    return st, int(u[0])
+
+
+@pytest.mark.parametrize("n", [16, 32])
+@pytest.mark.parametrize("which", [1, 2, 3])
+def test_fixed_lookup_follows_the_chords_within_its_quantisation_bound(n, which):
+    """The integer lookup against a float64 numpy interpolation of the table's breakpoints (the
+    chord) and against the exact inverse (the float table's bound plus the quantisation's)."""
+    _, s = stroke_for(three_models(n)[which])
+    _, lut = lut_for(s, lib.TSA_COIL_LUT_MAX_POINTS)
+    st, fixed = fixed_for(lut)
+    assert st == lib.TSA_OK
+    pts = np.array([breakpoint(lut, k) for k in range(lut.n_points)], dtype=np.float64)
+    cd = np.linspace(pts[0, 0], pts[-1, 0], 3000)
+    seg = ffi.new("uint8_t *")
+    tq = ffi.new("int32_t *")
+    got = []
+    for c in cd:
+        st, u = fixed_units(fixed, c)
+        assert st == lib.TSA_OK
+        assert lib.tsa_coil_lut_fixed_turns(fixed, u, seg, tq) == lib.TSA_OK
+        got.append(tq[0] / lib.TSA_COIL_FIXED_TURNS_ONE)
+    got = np.array(got)
+    chord = np.interp(cd.astype(np.float32).astype(np.float64), pts[:, 0], pts[:, 1])
+    q = float(fixed.quantisation_turns)
+    # + the float32 request and breakpoints (a few ulp of 40 turns and of the contraction)
+    assert np.max(np.abs(got - chord)) <= q + 3e-5
+    assert q < 4e-4  # below the encoder's resolution (docs/tcs.md)
+    assert np.max(np.abs(got - exact_stroke(s, cd))) <= lut.bound_turns + q + 1e-4
+    assert np.all(np.diff(got) >= -2.0 / lib.TSA_COIL_FIXED_TURNS_ONE)  # monotone to a step
+
+
+def test_fixed_lookup_gives_the_same_turns_for_any_hint():
+    _, s = stroke_for(three_models(16)[2])
+    _, lut = lut_for(s, 80)
+    _, fixed = fixed_for(lut)
+    rng = np.random.default_rng(1)
+    units = rng.integers(0, lib.TSA_COIL_FIXED_UNITS_FULL + 1, 300)
+    seg, tq = ffi.new("uint8_t *"), ffi.new("int32_t *")
+    ref = []
+    for u in units:
+        seg[0] = 255
+        assert lib.tsa_coil_lut_fixed_turns(fixed, int(u), seg, tq) == lib.TSA_OK
+        ref.append(tq[0])
+        assert fixed.contraction[seg[0]] <= u <= fixed.contraction[seg[0] + 1]
+    for hint in (0, 7, 40, 78, 79, 200):
+        for u, r in zip(units, ref):
+            seg[0] = hint
+            assert lib.tsa_coil_lut_fixed_turns(fixed, int(u), seg, tq) == lib.TSA_OK
+            assert tq[0] == r
+    assert lib.tsa_coil_lut_fixed_turns(fixed, lib.TSA_COIL_FIXED_UNITS_FULL + 1, seg, tq) == lib.TSA_ERR_RANGE
+    assert lib.tsa_coil_lut_fixed_turns(fixed, 0, ffi.NULL, tq) == lib.TSA_ERR_NULL
+    # the ends of the table are its end turns
+    seg[0] = 0
+    assert lib.tsa_coil_lut_fixed_turns(fixed, 0, seg, tq) == lib.TSA_OK
+    assert tq[0] == round(lut.turns_first * lib.TSA_COIL_FIXED_TURNS_ONE)
+
+
+def test_fixed_units_are_the_contraction_above_the_first_breakpoint():
+    _, s = stroke_for(three_models(9)[2])
+    _, lut = lut_for(s, 60)
+    _, fixed = fixed_for(lut)
+    c0, c1 = float(lut.contraction_m[0]), float(lut.contraction_m[lut.n_points - 1])
+    full = lib.TSA_COIL_FIXED_UNITS_FULL
+    for c in np.linspace(c0, c1, 500):
+        st, u = fixed_units(fixed, c)
+        assert st == lib.TSA_OK
+        ref = (float(np.float32(c)) - c0) / (c1 - c0) * full
+        assert abs(u - ref) <= 0.5 + 2e-7 * full  # rounding, plus float32 arithmetic near 2^24
+    assert fixed_units(fixed, c1)[1] == full and fixed_units(fixed, c0)[1] == 0
+    assert fixed_units(fixed, c0 - 1e-3)[0] == lib.TSA_ERR_RANGE
+    assert fixed_units(fixed, c1 * 1.001 + 1e-6)[0] == lib.TSA_ERR_RANGE
+    assert fixed_units(fixed, float("nan"))[0] == lib.TSA_ERR_NAN
+    assert fixed_units(fixed, float("inf"))[0] == lib.TSA_ERR_NAN
+    blank = ffi.new("tsa_coil_lut_fixed_t *")
+    assert lib.tsa_coil_lut_fixed_units(blank, c0, ffi.new("uint32_t *")) == lib.TSA_ERR_STATE
+    assert lib.tsa_coil_lut_fixed_turns(blank, 0, ffi.new("uint8_t *"), ffi.new("int32_t *")) == lib.TSA_ERR_STATE
+
+
+def _hand_table(contraction, turns):
+    """A float table through the given breakpoints (chords), checked by tsa_coil_lut_check."""
+    lut = ffi.new("tsa_coil_lut_t *")
+    lut.n_points = len(contraction)
+    lut.turns_first, lut.turns_last = turns[0], turns[-1]
+    for k, c in enumerate(contraction):
+        lut.contraction_m[k] = c
+    for k in range(len(contraction) - 1):
+        slope = (turns[k + 1] - turns[k]) / (contraction[k + 1] - contraction[k])
+        lut.slope_turns_per_m[k] = slope
+        lut.intercept_turns[k] = turns[k] - slope * contraction[k]
+    lut.bound_turns = max(np.diff(turns))
+    lut.bound_contraction_m = 1e-3
+    assert lib.tsa_coil_lut_check(lut) == lib.TSA_OK
+    return lut
+
+
+def test_fixed_init_rejects_what_it_cannot_hold():
+    # a breakpoint within a unit ((C_last - C_0) / 2^24 = 6e-8 m here) of the first
+    assert fixed_for(_hand_table([0.0, 1e-9, 1.0], [0.0, 0.5, 1.0]))[0] == lib.TSA_ERR_FORMAT
+    # a segment too steep for the 2^30 slope: 100 turns over 168 units (2^14 steps of 1/65536
+    # turn a unit at most)
+    assert fixed_for(_hand_table([0.0, 1e-5, 1.0], [0.0, 100.0, 101.0]))[0] == lib.TSA_ERR_RANGE
+    assert fixed_for(_hand_table([0.0, 1e-5, 1.0], [0.0, 30.0, 31.0]))[0] == lib.TSA_OK
+    # turns beyond the 1/65536-turn int32 range
+    assert fixed_for(_hand_table([0.0, 0.5, 1.0], [0.0, 1.0, 40000.0]))[0] == lib.TSA_ERR_RANGE
+    st, fixed = fixed_for(_hand_table([0.0, 0.5, 1.0], [0.0, 1.0, 2.0]))
+    assert st == lib.TSA_OK and fixed.n_points == 3
+    lut = _hand_table([0.0, 0.5, 1.0], [0.0, 1.0, 2.0])
+    lut.n_points = 0
+    assert fixed_for(lut)[0] == lib.TSA_ERR_SIZE  # the float table's own check
+    assert lib.tsa_coil_lut_fixed_init(ffi.NULL, lut) == lib.TSA_ERR_NULL
+
+
+def test_fixed_table_fits_the_device_budget():
+    # breakpoints, turns and slopes (4 bytes each) and a shift byte per point, plus a 20-byte header
+    assert ffi.sizeof("tsa_coil_lut_fixed_t") == 20 + 13 * lib.TSA_COIL_LUT_MAX_POINTS

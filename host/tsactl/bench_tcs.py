@@ -27,16 +27,21 @@ BUILD = ROOT / "build" / "bench_tcs"
 LOOKUPS_PER_RUN = 4000  # a whole-table sweep at 1.2 rev/s and an 8 ms tick is ~4000 ticks
 
 _AVR_MAIN = r"""
-/* Times tsa_coil_lut_turns: GPIOR0 = 1 just before the call, 2 just after. */
+/* Times one lookup call: GPIOR0 = 1 just before the call, 2 just after. MODE 0:
+ * tsa_coil_lut_turns, 1: tsa_coil_lut_turns_from (hint), 2: tsa_coil_lut_fixed_turns (hint; the
+ * contraction converted to units before the mark, as the firmware does once per setpoint),
+ * 3: that conversion, tsa_coil_lut_fixed_units. */
 #include <avr/io.h>
 #include <avr/sleep.h>
 #include <avr/interrupt.h>
 #include "tsa/coil.h"
 
 static tsa_coil_lut_t lut;
+static tsa_coil_lut_fixed_t fixed;
 static tsa_coil_stroke_t stroke;
 static tsa_coil_model_t coils;
 volatile float sink;
+volatile int32_t isink;
 
 int main(void)
 {
@@ -50,6 +55,7 @@ int main(void)
     GPIOR1 = (uint8_t)tsa_coil_model2_init(&coils, N_COILS, 32.0f, upper, length, 0.2356f);
     GPIOR1 |= (uint8_t)tsa_coil_stroke_init(&stroke, &twist, &coils);
     GPIOR1 |= (uint8_t)tsa_coil_lut_build(&lut, &stroke, 0.0f, TSA_COIL_LUT_MAX_POINTS);
+    GPIOR1 |= (uint8_t)tsa_coil_lut_fixed_init(&fixed, &lut);
     GPIOR2 = 0xA5; /* set-up done; GPIOR1 holds the OR of the statuses (0 = all OK) */
     float lo = lut.contraction_m[0];
     float step = (lut.contraction_m[lut.n_points - 1] - lo) / (float)(LOOKUPS - 1);
@@ -60,14 +66,33 @@ int main(void)
         float t;
         /* c must be ready before the start mark: the compiler may not sink its math past it. */
         __asm__ __volatile__("" : : "r"(c) : "memory");
+#if MODE >= 2
+        uint32_t u = 0;
+        int32_t tq = 0;
+        tsa_status_t st;
+#if MODE == 2
+        (void)tsa_coil_lut_fixed_units(&fixed, c, &u);
+        __asm__ __volatile__("" : : "r"(u) : "memory");
         GPIOR0 = 1;
-#if HINTED
+        st = tsa_coil_lut_fixed_turns(&fixed, u, &hint, &tq);
+        GPIOR0 = 2;
+#else
+        GPIOR0 = 1;
+        st = tsa_coil_lut_fixed_units(&fixed, c, &u);
+        GPIOR0 = 2;
+#endif
+        isink = tq + (int32_t)u + st;
+        (void)t;
+#else
+        GPIOR0 = 1;
+#if MODE == 1
         tsa_status_t st = tsa_coil_lut_turns_from(&lut, c, &hint, &t);
 #else
         tsa_status_t st = tsa_coil_lut_turns(&lut, c, &t);
 #endif
         GPIOR0 = 2;
         sink = t + (float)st;
+#endif
     }
     cli();
     sleep_cpu();
@@ -135,16 +160,28 @@ def _run(cmd: list[str]) -> str:
     return res.stdout
 
 
-def device_lookup_cycles(n_coils: int, lookups: int = LOOKUPS_PER_RUN, hinted: bool = False) -> dict[str, float]:
+MODES = {"search": 0, "hint": 1, "fixed": 2, "fixed_units": 3}
+MODE_LABELS = {"search": "tsa_coil_lut_turns", "hint": "tsa_coil_lut_turns_from (hint)",
+               "fixed": "tsa_coil_lut_fixed_turns (hint, integer: the firmware's tick)",
+               "fixed_units": "tsa_coil_lut_fixed_units (once per setpoint)"}
+
+
+def device_lookup_cycles(n_coils: int, lookups: int = LOOKUPS_PER_RUN, hinted: bool = False,
+                         mode: str | None = None) -> dict[str, float]:
     """Mean, min and max cycles of one lookup on the simulated ATmega2560 (call overhead included)
-    over a sweep of the table; hinted: tsa_coil_lut_turns_from with the previous segment."""
+    over a sweep of the table; mode (MODES; default "hint" if hinted else "search"): the float
+    lookup without or with the previous segment as hint, the fixed-point lookup (hint) or the
+    conversion of a contraction to its units."""
+    mode = mode or ("hint" if hinted else "search")
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
     BUILD.mkdir(parents=True, exist_ok=True)
     src = BUILD / "lut_main.c"
     src.write_text(_AVR_MAIN)
-    elf = BUILD / f"lut_{n_coils}{'_hinted' if hinted else ''}.elf"
+    elf = BUILD / f"lut_{n_coils}_{mode}.elf"
     shared = [str(ROOT / "shared" / "src" / f) for f in ("coil.c", "tsa_kin.c", "status.c")]
     _run(["avr-gcc", "-mmcu=atmega2560", "-std=gnu99", "-Os", "-Wall", "-Wextra", "-Werror",
-          f"-I{ROOT / 'shared' / 'include'}", f"-DN_COILS={n_coils}", f"-DLOOKUPS={lookups}", f"-DHINTED={int(hinted)}",
+          f"-I{ROOT / 'shared' / 'include'}", f"-DN_COILS={n_coils}", f"-DLOOKUPS={lookups}", f"-DMODE={MODES[mode]}",
           str(src), *shared, "-lm", "-o", str(elf)])
     harness_src = BUILD / "cycles.c"
     harness_src.write_text(_HARNESS)
@@ -191,10 +228,9 @@ def run() -> list[dict[str, Any]]:
                 * 1e9, "unit": "ns"})
     if shutil.which("avr-gcc") and shutil.which("pkg-config"):
         for n_coils in (16, 32):
-            for hinted in (False, True):
-                label = "tsa_coil_lut_turns_from (hint)" if hinted else "tsa_coil_lut_turns"
+            for mode, label in MODE_LABELS.items():
                 try:
-                    cyc = device_lookup_cycles(n_coils, hinted=hinted)
+                    cyc = device_lookup_cycles(n_coils, mode=mode)
                 except RuntimeError as e:
                     print(f"  tcs device cycles ({n_coils} coils, {label}) skipped: {e}")
                     continue

@@ -9,6 +9,11 @@ _Static_assert(sizeof(((tsa_coil_model_t *)0)->theta_upper_turns) == 4 * TSA_COI
 _Static_assert(sizeof(((tsa_coil_model_t *)0)->g_coef) == 4 * TSA_COIL_MAX_COILS * TSA_COIL_MAX_ORDER, "coef");
 _Static_assert(sizeof(((tsa_coil_lut_t *)0)->intercept_turns) == 4 * TSA_COIL_LUT_MAX_POINTS, "lut arrays");
 _Static_assert(sizeof(float) == sizeof(uint32_t), "the lookup compares float bit patterns");
+_Static_assert(sizeof(((tsa_coil_lut_fixed_t *)0)->contraction) == 4 * TSA_COIL_LUT_MAX_POINTS &&
+                   sizeof(((tsa_coil_lut_fixed_t *)0)->slope) == 4 * TSA_COIL_LUT_MAX_POINTS &&
+                   sizeof(((tsa_coil_lut_fixed_t *)0)->turns_q16) == 4 * TSA_COIL_LUT_MAX_POINTS &&
+                   sizeof(((tsa_coil_lut_fixed_t *)0)->shift) == TSA_COIL_LUT_MAX_POINTS,
+               "fixed lut arrays");
 _Static_assert(TSA_COIL_MAX_COILS < 255 && TSA_COIL_LUT_MAX_POINTS < 255, "8-bit counts");
 _Static_assert(TSA_COIL_LUT_MAX_POINTS >= TSA_COIL_MAX_COILS + 2, "a table holds every threshold");
 
@@ -891,4 +896,206 @@ tsa_status_t tsa_coil_lut_turns(const tsa_coil_lut_t *lut, float contraction_m, 
 {
     uint8_t segment = 0xFF; /* no hint: binary search */
     return tsa_coil_lut_turns_from(lut, contraction_m, &segment, turns);
+}
+
+/* ---- fixed-point lookup (the device's tick) ------------------------------------------------ */
+
+#define FIXED_SLOPE_LIMIT 1073741824.0f /* 2^30: the product helper's operand range */
+#define FIXED_TURNS_LIMIT 32767.0f      /* |turns| in int32 1/65536 turn */
+
+/* (u f + 2^15) / 2^16 for 0 <= u < 2^30, f 16-bit: on the AVR seven 8 x 8-bit hardware
+ * multiplies (a 16 x 16-bit product is a ~25-cycle library call); elsewhere the same bits from
+ * two 16 x 16-bit products. */
+static inline uint32_t coil_mulhi(uint32_t u, uint16_t f)
+{
+#if defined(__AVR__) && defined(__GNUC__)
+    uint32_t x;
+    uint8_t t, z;
+    __asm__(
+        "clr %[z]\n\t"
+        "mul %A[u], %A[f]\n\t" /* byte 1 = hi(u0 f0); byte 0 never carries */
+        "mov %[t], r1\n\t"
+        "mul %B[u], %B[f]\n\t" /* bytes 2, 3 */
+        "movw %A[x], r0\n\t"
+        "mul %D[u], %B[f]\n\t" /* bytes 4, 5 */
+        "movw %C[x], r0\n\t"
+        "mul %A[u], %B[f]\n\t" /* bytes 1, 2 */
+        "add %[t], r0\n\t"
+        "adc %A[x], r1\n\t"
+        "adc %B[x], %[z]\n\t"
+        "adc %C[x], %[z]\n\t"
+        "adc %D[x], %[z]\n\t"
+        "mul %B[u], %A[f]\n\t" /* bytes 1, 2 */
+        "add %[t], r0\n\t"
+        "adc %A[x], r1\n\t"
+        "adc %B[x], %[z]\n\t"
+        "adc %C[x], %[z]\n\t"
+        "adc %D[x], %[z]\n\t"
+        "mul %C[u], %A[f]\n\t" /* bytes 2, 3 */
+        "add %A[x], r0\n\t"
+        "adc %B[x], r1\n\t"
+        "adc %C[x], %[z]\n\t"
+        "adc %D[x], %[z]\n\t"
+        "mul %C[u], %B[f]\n\t" /* bytes 3, 4 */
+        "add %B[x], r0\n\t"
+        "adc %C[x], r1\n\t"
+        "adc %D[x], %[z]\n\t"
+        "mul %D[u], %A[f]\n\t" /* bytes 3, 4 */
+        "add %B[x], r0\n\t"
+        "adc %C[x], r1\n\t"
+        "adc %D[x], %[z]\n\t"
+        "clr r1\n\t"
+        "lsl %[t]\n\t" /* + 2^15: a carry into byte 2 when bit 15 is set */
+        "adc %A[x], r1\n\t"
+        "adc %B[x], r1\n\t"
+        "adc %C[x], r1\n\t"
+        "adc %D[x], r1\n\t"
+        : [x] "=&r"(x), [t] "=&r"(t), [z] "=&r"(z)
+        : [u] "r"(u), [f] "r"(f)
+        : "r0", "r1");
+    return x;
+#else
+    return (u >> 16) * f + (((u & 0xFFFFu) * (uint32_t)f + 0x8000u) >> 16);
+#endif
+}
+
+tsa_status_t tsa_coil_lut_fixed_init(tsa_coil_lut_fixed_t *fixed, const tsa_coil_lut_t *lut)
+{
+    if (fixed == NULL || lut == NULL) {
+        return TSA_ERR_NULL;
+    }
+    tsa_status_t st = tsa_coil_lut_check(lut);
+    if (st != TSA_OK) {
+        return st;
+    }
+    uint8_t n = lut->n_points;
+    memset(fixed, 0, sizeof *fixed);
+    float c0 = lut->contraction_m[0];
+    float unit = (lut->contraction_m[n - 1] - c0) / (float)TSA_COIL_FIXED_UNITS_FULL;
+    if (!(unit > 0.0f)) {
+        return TSA_ERR_FORMAT;
+    }
+    double bound = 0.0;
+    for (uint8_t k = 0; k < n; ++k) {
+        float c, t;
+        (void)tsa_coil_lut_breakpoint(lut, k, &c, &t);
+        if (!(fabsf(t) <= FIXED_TURNS_LIMIT)) {
+            return TSA_ERR_RANGE;
+        }
+        double u = floor((double)(c - c0) / (double)unit + 0.5);
+        fixed->contraction[k] = k + 1u == n ? (uint32_t)TSA_COIL_FIXED_UNITS_FULL
+                                            : (uint32_t)(u < 0.0 ? 0.0 : u);
+        fixed->turns_q16[k] = (int32_t)floor((double)t * TSA_COIL_FIXED_TURNS_ONE + 0.5);
+        if (k > 0 && fixed->contraction[k] <= fixed->contraction[k - 1]) {
+            return TSA_ERR_FORMAT; /* two breakpoints on one unit */
+        }
+    }
+    for (uint8_t k = 0; k + 1u < n; ++k) {
+        uint32_t width = fixed->contraction[k + 1] - fixed->contraction[k];
+        uint8_t shift = 0;
+        while ((width >> shift) > 0xFFFFu) {
+            ++shift;
+        }
+        int32_t rise = fixed->turns_q16[k + 1] - fixed->turns_q16[k];
+        double slope = (double)rise * 65536.0 / (double)(width >> shift);
+        if (rise < 0 || !(slope < (double)FIXED_SLOPE_LIMIT)) {
+            return TSA_ERR_RANGE;
+        }
+        fixed->slope[k] = (int32_t)floor(slope + 0.5);
+        fixed->shift[k] = shift;
+        /* This segment's part of the bound, in 1/65536 turn: the unit rounding of the request
+         * (half a unit) and the dropped low bits (< 2^shift units) at the chord's slope, the
+         * slope's rounding over the width (half a step per 2^16) and the product's rounding. */
+        double per_unit = (double)rise / (double)width;
+        double e = per_unit * (0.5 + (double)((1u << shift) - 1u)) + 0.5 * (double)(width >> shift) / 65536.0 + 0.5;
+        if (e > bound) {
+            bound = e;
+        }
+    }
+    /* + the rounding of the breakpoint turns to 1/65536 (half a step at each end of a segment) */
+    fixed->quantisation_turns = (float)((bound + 1.0) / TSA_COIL_FIXED_TURNS_ONE);
+    fixed->contraction_first_m = c0;
+    fixed->contraction_unit_m = unit;
+    fixed->units_per_m = (float)((double)TSA_COIL_FIXED_UNITS_FULL / ((double)lut->contraction_m[n - 1] - (double)c0));
+    fixed->n_points = n;
+    return TSA_OK;
+}
+
+tsa_status_t tsa_coil_lut_fixed_units(const tsa_coil_lut_fixed_t *fixed, float contraction_m, uint32_t *units)
+{
+    if (fixed == NULL || units == NULL) {
+        return TSA_ERR_NULL;
+    }
+    if (fixed->n_points < 2 || fixed->n_points > TSA_COIL_LUT_MAX_POINTS || !(fixed->units_per_m > 0.0f)) {
+        return TSA_ERR_STATE;
+    }
+    uint32_t bits = coil_bits(contraction_m);
+    if (((uint16_t)(bits >> 16) & 0x7F80u) == 0x7F80u) {
+        return TSA_ERR_NAN;
+    }
+    float u = (contraction_m - fixed->contraction_first_m) * fixed->units_per_m + 0.5f;
+    /* outside [C_first, C_last] as the float lookup (rounding within half a unit tolerated) */
+    if (!(u >= 0.0f) || !(u <= (float)TSA_COIL_FIXED_UNITS_FULL + 1.0f)) {
+        return TSA_ERR_RANGE;
+    }
+    uint32_t whole = (uint32_t)u; /* u >= 0: truncation is floor, so this rounds */
+    *units = whole > TSA_COIL_FIXED_UNITS_FULL ? (uint32_t)TSA_COIL_FIXED_UNITS_FULL : whole;
+    return TSA_OK;
+}
+
+/* Segment of u outside the hint's segment and its successor: binary search (out of line: few
+ * registers to save on the common path); COIL_LUT_OUTSIDE beyond the table. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static uint8_t coil_fixed_search(const uint32_t *bp, uint32_t u, uint8_t n)
+{
+    if (u < bp[0] || u > bp[n - 1]) {
+        return COIL_LUT_OUTSIDE;
+    }
+    uint8_t lo = 0, hi = (uint8_t)(n - 1);
+    while ((uint8_t)(hi - lo) > 1) {
+        uint8_t mid = (uint8_t)((lo + hi) >> 1);
+        if (u < bp[mid]) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    return lo;
+}
+
+tsa_status_t tsa_coil_lut_fixed_turns(const tsa_coil_lut_fixed_t *fixed, uint32_t units, uint8_t *segment,
+                                      int32_t *turns_q16)
+{
+    if (fixed == NULL || segment == NULL || turns_q16 == NULL) {
+        return TSA_ERR_NULL;
+    }
+    uint8_t n = fixed->n_points;
+    if ((uint8_t)(n - 2u) > TSA_COIL_LUT_MAX_POINTS - 2u) {
+        return TSA_ERR_STATE;
+    }
+    uint8_t k = *segment;
+    uint8_t found = 0;
+    if (k + 1u < n) { /* the hint's segment, or its successor (a sweep crossing a breakpoint) */
+        const uint32_t *bp = &fixed->contraction[k];
+        if (units >= bp[0]) {
+            if (units <= bp[1]) {
+                found = 1;
+            } else if (k + 2u < n && units <= bp[2]) {
+                ++k;
+                found = 1;
+            }
+        }
+    }
+    if (!found) {
+        k = coil_fixed_search(fixed->contraction, units, n);
+        if (k == COIL_LUT_OUTSIDE) {
+            return TSA_ERR_RANGE;
+        }
+    }
+    *segment = k;
+    uint16_t d = (uint16_t)((units - fixed->contraction[k]) >> fixed->shift[k]);
+    *turns_q16 = fixed->turns_q16[k] + (int32_t)coil_mulhi((uint32_t)fixed->slope[k], d);
+    return TSA_OK;
 }

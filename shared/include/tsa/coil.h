@@ -144,6 +144,40 @@ tsa_status_t tsa_coil_lut_turns(const tsa_coil_lut_t *lut, float contraction_m, 
 tsa_status_t tsa_coil_lut_turns_from(const tsa_coil_lut_t *lut, float contraction_m, uint8_t *segment,
                                      float *turns);
 
+/* Fixed-point form of a lookup table, for the device's control tick (docs/tcs.md, section 2,
+ * "integer lookup"): the desired contraction converted once per setpoint to integer units of
+ * (C_last - C_first) / 2^24 above the first breakpoint (tsa_coil_lut_fixed_units), then an
+ * integer search and one 32 x 16-bit product per tick, turns out in 1/65536 turn. */
+#define TSA_COIL_FIXED_UNITS_FULL 16777216UL /* 2^24 contraction units over the table */
+#define TSA_COIL_FIXED_TURNS_ONE 65536L      /* turns_q16 per turn */
+
+typedef struct {
+    uint8_t n_points;                /* as the float table */
+    uint8_t reserved[3];
+    float contraction_first_m;       /* C_first: unit 0 */
+    float contraction_unit_m;        /* one contraction unit, (C_last - C_first) / 2^24 */
+    float units_per_m;               /* 1 / contraction_unit_m (a multiply per conversion) */
+    float quantisation_turns;        /* bound on |fixed lookup - float lookup| (turns) */
+    uint32_t contraction[96];        /* breakpoints in units, strictly increasing, 0 .. 2^24 */
+    int32_t turns_q16[96];           /* turns at the breakpoints, 1/65536 turn */
+    /* Segment k: turns_q16 = turns_q16[k] + slope[k] ((u - contraction[k]) >> shift[k]) / 2^16,
+     * the shift making the segment's width < 2^16 (slope < 2^30). Last entries unused (0). */
+    int32_t slope[96];
+    uint8_t shift[96];
+} tsa_coil_lut_fixed_t;
+
+/* From a valid float table (tsa_coil_lut_check): TSA_ERR_FORMAT when two breakpoints fall on
+ * one unit, TSA_ERR_RANGE when a turn value (|turns| < 32767) or a segment's slope does not fit. */
+tsa_status_t tsa_coil_lut_fixed_init(tsa_coil_lut_fixed_t *fixed, const tsa_coil_lut_t *lut);
+/* A contraction in the fixed table's units (rounded; the setpoint side, once per value):
+ * TSA_ERR_NAN for NaN/inf, TSA_ERR_RANGE outside [C_first, C_last] as tsa_coil_lut_turns. */
+tsa_status_t tsa_coil_lut_fixed_units(const tsa_coil_lut_fixed_t *fixed, float contraction_m, uint32_t *units);
+/* Turns (1/65536 turn) for a contraction in units, with the caller's segment hint as
+ * tsa_coil_lut_turns_from (start it at 0): TSA_ERR_RANGE beyond the table (units > 2^24 or
+ * outside the breakpoints), TSA_ERR_STATE for a table with bad sizes. Integer only. */
+tsa_status_t tsa_coil_lut_fixed_turns(const tsa_coil_lut_fixed_t *fixed, uint32_t units, uint8_t *segment,
+                                      int32_t *turns_q16);
+
 #ifdef __cplusplus
 }
 #endif

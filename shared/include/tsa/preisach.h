@@ -185,8 +185,9 @@ tsa_status_t tsa_preisach_inverse(const tsa_preisach_table_t *table, const tsa_p
 tsa_status_t tsa_preisach_inverse_counts(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state,
                                          int32_t desired_counts, tsa_preisach_position_t *position);
 
-/* A desired output in the table's counts, (desired - bias) / count_value, clamped to +-2^30
- * (beyond every reachable output). TSA_ERR_NAN for a non-finite desired output. */
+/* A desired output in the table's counts, (desired - bias) / count_value (float rounding: within
+ * 2^7 counts), a value beyond +-2^30 clamped into [3 * 2^28, 2^30] in magnitude (beyond every
+ * reachable output, |U| <= 2^29). TSA_ERR_NAN for a non-finite desired output. */
 tsa_status_t tsa_preisach_counts_of(const tsa_preisach_table_t *table, float desired, int32_t *counts);
 
 /* The input of a position, i_lo + (cell + fraction / 65535) l (TSA_ERR_RANGE: cell >= L). */
