@@ -73,6 +73,15 @@ int main(void)
                     float target = bottom + (top - bottom) * (urand() * 1.2f - 0.1f);
                     int st = tsa_preisach_inverse(&t, &s, target, &v);
                     if (st != TSA_OK && st != TSA_ERR_UNREACHABLE) return 14;
+                    { /* the integer core on the same state and target: same status, same position */
+                        int32_t counts;
+                        tsa_preisach_position_t pos;
+                        float vi;
+                        if (tsa_preisach_counts_of(&t, target, &counts) != TSA_OK) return 19;
+                        if ((int)tsa_preisach_inverse_counts(&t, &s, counts, &pos) != st) return 20;
+                        if (tsa_preisach_input_of(&t, &pos, &vi) != TSA_OK) return 21;
+                        if (fabsf(vi - v) > 1.01f * t.fraction_edge + 4e-7f * fabsf(v) + 1e-6f) return 22;
+                    }
                     if (k % 5 == 0) {
                         float v1;
                         int st1 = tsa_preisach_inverse_alg1(&t, &s, target, &cfg, &v1, &ev);

@@ -92,19 +92,28 @@ int main(void)
             EXPECT(tsa_coil_lut_check(&lut_untouched) != TSA_OK);
             EXPECT(tsa_coil_lut_build(&lut, &s, 0.0f, TSA_COIL_LUT_MAX_POINTS) == TSA_OK);
             EXPECT(tsa_coil_lut_check(&lut) == TSA_OK);
-            uint8_t seg = 0;
+            uint8_t seg = 0, fseg = 0;
             float lo = lut.contraction_m[0], hi = lut.contraction_m[lut.n_points - 1];
+            static tsa_coil_lut_fixed_t fixed;
+            EXPECT(tsa_coil_lut_fixed_init(&fixed, &lut) == TSA_OK);
             for (int k = -20; k <= 2020; ++k) {
                 float c = lo + (hi - lo) * (float)k / 2000.0f;
                 out = SENTINEL;
                 tsa_status_t a = tsa_coil_lut_turns(&lut, c, &out);
                 if (k < 0 || k > 2000) {
+                    uint32_t units = 0;
                     EXPECT(a == TSA_ERR_RANGE && out == SENTINEL);
+                    EXPECT(tsa_coil_lut_fixed_units(&fixed, c, &units) == TSA_ERR_RANGE);
                 } else {
                     EXPECT(a == TSA_OK && out >= lut.turns_first && out <= lut.turns_last);
                     float hinted = SENTINEL;
                     EXPECT(tsa_coil_lut_turns_from(&lut, c, &seg, &hinted) == TSA_OK && hinted == out);
                     EXPECT(seg + 1 < lut.n_points);
+                    uint32_t units = 0;
+                    int32_t tq = 0;
+                    EXPECT(tsa_coil_lut_fixed_units(&fixed, c, &units) == TSA_OK);
+                    EXPECT(tsa_coil_lut_fixed_turns(&fixed, units, &fseg, &tq) == TSA_OK);
+                    EXPECT(fabsf((float)tq / 65536.0f - out) <= fixed.quantisation_turns + 1e-4f);
                 }
             }
             out = SENTINEL;
