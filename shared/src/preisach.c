@@ -686,10 +686,10 @@ typedef struct {
 NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uint8_t cy1, int32_t target, uint16_t fy,
                               probe_memo_t *memo)
 {
-    uint8_t lo = lo8, hi = hi8;
+    uint8_t lo = lo8, hi = hi8, r;
     memo->below = memo->above = 255u;
     while (lo < hi) {
-        uint8_t r = (uint8_t)((lo + hi) >> 1);
+        r = (uint8_t)((lo + hi) >> 1);
         if (col[row_start(r)] >= target) hi = r;
         else lo = (uint8_t)(r + 1);
     }
@@ -697,15 +697,17 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uint
     lo8 = lo;
     hi = hi8;
     while (lo < hi) {
-        uint8_t r = (uint8_t)((lo + hi) >> 1);
+        r = (uint8_t)((lo + hi) >> 1);
         if (cy1 < r && col[row_start(r) + 1u] >= target) hi = r;
         else lo = (uint8_t)(r + 1);
     }
     hi8 = lo;
     lo = lo8;
     hi = hi8;
-    while (lo < hi) { /* invariant: the answer is in [lo, hi] */
-        uint8_t r = (uint8_t)((lo + hi) >> 1);
+    /* The first probe where the weight fy puts the answer between the two bounds (each value
+     * computed is kept for the solve), then halving. */
+    r = (uint8_t)(lo + (((uint16_t)(uint8_t)(hi - lo) * (uint8_t)(fy >> 8)) >> 8));
+    while (lo < hi) { /* invariant: the answer is in [lo, hi], lo <= r < hi */
         const int32_t *row = col + row_start(r);
         int32_t g = lerp_counts(row[0], (cy1 < r) ? row[1] : 0, fy);
         if (g >= target) {
@@ -717,6 +719,7 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uint
             memo->below_value = g;
             lo = (uint8_t)(r + 1);
         }
+        r = (uint8_t)((lo + hi) >> 1);
     }
     return hi;
 }
@@ -727,10 +730,10 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uint
 NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8_t lo8, uint8_t hi8, uint8_t rx,
                                  int32_t target, uint16_t fx, probe_memo_t *memo)
 {
-    uint8_t lo = lo8, hi = hi8;
+    uint8_t lo = lo8, hi = hi8, c;
     memo->below = memo->above = 255u;
     while (lo < hi) { /* largest c with node(rx + 1, c) >= target: an upper bound */
-        uint8_t c = (uint8_t)((lo + hi + 1) >> 1);
+        c = (uint8_t)((lo + hi + 1) >> 1);
         if (row1[c] >= target) lo = c;
         else hi = (uint8_t)(c - 1);
     }
@@ -739,13 +742,14 @@ NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8
     lo = lo8;
     hi = hi8;
     while (lo < hi) { /* largest c with node(rx, c) >= target: a lower bound */
-        uint8_t c = (uint8_t)((lo + hi + 1) >> 1);
+        c = (uint8_t)((lo + hi + 1) >> 1);
         if (c < rx && row0[c] >= target) lo = c;
         else hi = (uint8_t)(c - 1);
     }
     hi = hi8;
-    while (lo < hi) { /* invariant: the answer is in [lo, hi] */
-        uint8_t c = (uint8_t)((lo + hi + 1) >> 1);
+    /* the first probe where the weight fx puts the answer, as in bisect_rows */
+    c = (uint8_t)(lo + 1u + (((uint16_t)(uint8_t)(hi - lo - 1u) * (uint8_t)(fx >> 8)) >> 8));
+    while (lo < hi) { /* invariant: the answer is in [lo, hi], lo < c <= hi */
         int32_t h = lerp_counts((c < rx) ? row0[c] : 0, row1[c], fx);
         if (h >= target) {
             memo->above = c;
@@ -756,6 +760,7 @@ NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8
             memo->below_value = h;
             hi = (uint8_t)(c - 1);
         }
+        c = (uint8_t)((lo + hi + 1) >> 1);
     }
     return lo;
 }
