@@ -765,26 +765,21 @@ NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8
     return lo;
 }
 
-/* Ends of the segment a result may lie in, for the float wrapper's clamp: a stack index
- * (0-based), or the plane's limits. */
-#define SEG_MIN 254u /* i_min */
-#define SEG_MAX 255u /* i_max */
-
-typedef struct {
-    uint8_t lo, hi;
-} segment_t;
+/* Ends of the segment a result may lie in (tsa_preisach_position_t bound_lo, bound_hi): a stack
+ * index (0-based), or the plane's limits. */
+#define SEG_MIN TSA_PREISACH_BOUND_MIN
+#define SEG_MAX TSA_PREISACH_BOUND_MAX
 
 HOT_INLINE void set_position(tsa_preisach_position_t *p, uint8_t cell, uint16_t f)
 {
     p->cell = cell;
-    p->reserved = 0;
     p->fraction = f;
 }
 
 /* Rising move to want (counts). */
 static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s, uint8_t n,
                                    uint8_t top, int32_t top_output, int32_t want, tsa_preisach_position_t *pos,
-                                   segment_t *seg)
+                                   tsa_preisach_position_t *seg)
 {
     uint8_t a = (n & 1) ? (uint8_t)(n - 1) : n; /* 1-based index of the minimum e_a the move rises from */
     uint8_t cy, clo, chi, found, rx, lo_j, hi_j, fixed_j = 0;
@@ -810,7 +805,7 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
     } else {
         if (want > t->total) {
             set_position(pos, (uint8_t)(t->levels - 1), FRAC_TOP);
-            seg->lo = seg->hi = SEG_MAX;
+            seg->bound_lo = seg->bound_hi = SEG_MAX;
             return TSA_ERR_UNREACHABLE;
         }
         hi_j = SEG_MAX;
@@ -848,15 +843,15 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
     if (rx == clo && fx < s->fractions[lo_j]) fx = s->fractions[lo_j];
     if (hi_j != SEG_MAX && rx == chi && fx > s->fractions[hi_j]) fx = s->fractions[hi_j];
     set_position(pos, rx, fx);
-    seg->lo = lo_j;
-    seg->hi = hi_j;
+    seg->bound_lo = lo_j;
+    seg->bound_hi = hi_j;
     return TSA_OK;
 }
 
 /* Falling move to want (counts). */
 static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_preisach_state_t *s, uint8_t n,
                                     uint8_t top, int32_t top_output, int32_t want, tsa_preisach_position_t *pos,
-                                    segment_t *seg)
+                                    tsa_preisach_position_t *seg)
 {
     uint8_t b = (n & 1) ? n : (uint8_t)(n - 1); /* 1-based index of the maximum e_b the move falls from */
     uint8_t rx, clow, cup, found, cy, up_j, low_j, fixed_j;
@@ -882,7 +877,7 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
     } else {
         if (want < s->floor_output) {
             set_position(pos, t->expanded_columns, 0); /* i_min is node m */
-            seg->lo = seg->hi = SEG_MIN;
+            seg->bound_lo = seg->bound_hi = SEG_MIN;
             return TSA_ERR_UNREACHABLE;
         }
         low_j = SEG_MIN;
@@ -914,8 +909,8 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
     if (low_j != SEG_MIN && cy == clow && fy < s->fractions[low_j]) fy = s->fractions[low_j];
     if (cy == cup && fy > s->fractions[up_j]) fy = s->fractions[up_j];
     set_position(pos, cy, fy);
-    seg->lo = low_j;
-    seg->hi = up_j;
+    seg->bound_lo = low_j;
+    seg->bound_hi = up_j;
     return TSA_OK;
 }
 
@@ -973,8 +968,8 @@ NO_INLINE int32_t merged_top_output(const tsa_preisach_table_t *table, const tsa
 }
 
 /* The integer inverse (tables and state checked by the caller; |want| <= 2^30). */
-static tsa_status_t inverse_core(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state, int32_t want,
-                                 tsa_preisach_position_t *pos, segment_t *seg)
+HOT_INLINE tsa_status_t inverse_core(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state, int32_t want,
+                                 tsa_preisach_position_t *pos, tsa_preisach_position_t *seg)
 {
     uint8_t n = state->count, top = (uint8_t)(n - 1);
     int8_t dir;
@@ -982,7 +977,7 @@ static tsa_status_t inverse_core(const tsa_preisach_table_t *table, const tsa_pr
     int32_t top_output = state->outputs[top];
     if (want == top_output) {
         set_position(pos, state->cells[top], state->fractions[top]);
-        seg->lo = seg->hi = top;
+        seg->bound_lo = seg->bound_hi = top;
         return TSA_OK;
     }
     dir = want > top_output ? 1 : -1;
@@ -994,7 +989,7 @@ static tsa_status_t inverse_core(const tsa_preisach_table_t *table, const tsa_pr
         if (want == top_output || (want > top_output ? 1 : -1) != dir) {
             /* the target lies in the jump the merge makes */
             set_position(pos, state->cells[top], state->fractions[top]);
-            seg->lo = seg->hi = top;
+            seg->bound_lo = seg->bound_hi = top;
             return TSA_ERR_UNREACHABLE;
         }
         n = (uint8_t)(n - 2);
@@ -1006,11 +1001,10 @@ static tsa_status_t inverse_core(const tsa_preisach_table_t *table, const tsa_pr
 tsa_status_t tsa_preisach_inverse_counts(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state,
                                          int32_t desired_counts, tsa_preisach_position_t *position)
 {
-    segment_t seg;
     if (table == NULL || state == NULL || position == NULL) return TSA_ERR_NULL;
     if (!table->ready || !state_valid(state)) return TSA_ERR_STATE;
     if (desired_counts > COUNT_LIMIT || desired_counts < -COUNT_LIMIT) return TSA_ERR_RANGE;
-    return inverse_core(table, state, desired_counts, position, &seg);
+    return inverse_core(table, state, desired_counts, position, position);
 }
 
 HOT_INLINE float input_of_position(const tsa_preisach_table_t *t, const tsa_preisach_position_t *p)
@@ -1062,17 +1056,16 @@ tsa_status_t tsa_preisach_inverse(const tsa_preisach_table_t *table, const tsa_p
                                   float desired, float *input)
 {
     tsa_preisach_position_t pos;
-    segment_t seg;
     tsa_status_t st;
     if (table == NULL || state == NULL || input == NULL) return TSA_ERR_NULL;
     if (!table->ready || !state_valid(state)) return TSA_ERR_STATE;
     if (!is_finite(desired)) return TSA_ERR_NAN;
-    st = inverse_core(table, state, counts_of(table, desired), &pos, &seg);
-    if (seg.lo == seg.hi) { /* a limit or the current extremum: exactly */
-        *input = segment_end(table, state, seg.lo);
+    st = tsa_preisach_inverse_counts(table, state, counts_of(table, desired), &pos);
+    if (pos.bound_lo == pos.bound_hi) { /* a limit or the current extremum: exactly */
+        *input = segment_end(table, state, pos.bound_lo);
     } else { /* float rounding of the position must not leave the segment (nor the range) */
-        *input = clamp_keyed(input_of_position(table, &pos), segment_end(table, state, seg.lo),
-                             segment_end(table, state, seg.hi));
+        *input = clamp_keyed(input_of_position(table, &pos), segment_end(table, state, pos.bound_lo),
+                             segment_end(table, state, pos.bound_hi));
     }
     return st;
 }

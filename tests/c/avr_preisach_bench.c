@@ -137,7 +137,7 @@ volatile uint8_t status_sink;
 static void emit_integer_inverse(uint8_t conv_id, uint8_t core_id, float desired)
 {
     int32_t counts = 0;
-    tsa_preisach_position_t pos = {0, 0, 0};
+    tsa_preisach_position_t pos;
     uint8_t st;
     MARK(conv_id); status_sink = tsa_preisach_counts_of(&table, desired, &counts); MARK(0);
     MARK(core_id); st = (uint8_t)tsa_preisach_inverse_counts(&table, &state, counts, &pos); MARK(0);

@@ -111,10 +111,19 @@ typedef struct {
 
 /* A plane position as the integer inverse gives it: cell + fraction / 65535 grid cells above
  * i_lo, i.e. the input i_lo + (cell + fraction / 65535) l. */
+#define TSA_PREISACH_BOUND_MIN 254 /* bound_lo / bound_hi: the plane limit i_min */
+#define TSA_PREISACH_BOUND_MAX 255 /* bound_lo / bound_hi: the plane limit i_max */
+
 typedef struct {
     uint8_t cell;             /* 0 .. L - 1 */
     uint8_t reserved;
     uint16_t fraction;        /* 0 .. TSA_PREISACH_FRACTION_ONE */
+    /* Written by the inverse: the stack entries (0-based, extrema[]) whose inputs bound the move
+     * the position lies on, or TSA_PREISACH_BOUND_MIN / _MAX for i_min / i_max; equal when the
+     * result is that input itself (a limit, or the current extremum). */
+    uint8_t bound_lo;
+    uint8_t bound_hi;
+    uint8_t reserved2[2];
 } tsa_preisach_position_t;
 
 /* Tuning of the dissertation's Algorithm 1 (iterative inverse). */
