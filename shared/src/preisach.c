@@ -683,11 +683,12 @@ typedef struct {
  * reaches the target and the first whose node(r, cy + 1) does: two bisections of one compare a
  * probe, then one over the interpolant in the (short) range between. 8-bit indices (the AVR's
  * native width). */
-NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uint8_t cy1, int32_t target, uint16_t fy,
+HOT_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uint8_t cy1, int32_t target, uint16_t fy,
                               probe_memo_t *memo)
 {
     uint8_t lo = lo8, hi = hi8, r;
     memo->below = memo->above = 255u;
+    memo->below_value = memo->above_value = 0;
     while (lo < hi) {
         r = (uint8_t)((lo + hi) >> 1);
         if (col[row_start(r)] >= target) hi = r;
@@ -727,11 +728,12 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uint
 /* Largest column node c in [lo8, hi8] whose value h(c) = lerp(node(rx, c), node(rx + 1, c), fx)
  * still reaches the target (lo8 when none above does); row0, row1: the table rows rx and rx + 1.
  * All three fall with c and node(rx, c) <= h(c) <= node(rx + 1, c): as bisect_rows. */
-NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8_t lo8, uint8_t hi8, uint8_t rx,
+HOT_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8_t lo8, uint8_t hi8, uint8_t rx,
                                  int32_t target, uint16_t fx, probe_memo_t *memo)
 {
     uint8_t lo = lo8, hi = hi8, c;
     memo->below = memo->above = 255u;
+    memo->below_value = memo->above_value = 0;
     while (lo < hi) { /* largest c with node(rx + 1, c) >= target: an upper bound */
         c = (uint8_t)((lo + hi + 1) >> 1);
         if (row1[c] >= target) lo = c;
