@@ -85,6 +85,29 @@ def test_inverse_equals_host_and_reaches_target(results: tuple[bp.DeviceResults,
         assert np.all(np.isin(d.inverse_inputs[unreachable], np.float32([0.0, 6.0])))
 
 
+def test_integer_core_equals_host_and_the_float_inverse(results: tuple[bp.DeviceResults, bp.DeviceResults]) -> None:
+    """tsa_preisach_inverse_counts on the same states and targets: the same statuses and
+    positions on the AVR as on the host (within two fraction steps: the seeded targets are float
+    arithmetic, avr-libc's last bit can differ), the same statuses as the float API, and the
+    float API's input at that position (one fraction step l / 65535 for the float rounding and
+    the clamp)."""
+    device, host = results
+    for d, h in zip(device.configs, host.configs):
+        np.testing.assert_array_equal(d.core_status, h.core_status)
+        np.testing.assert_array_equal(d.full_core_status, h.full_core_status)
+        for cells, fracs in (("core_cells", "core_fractions"), ("full_core_cells", "full_core_fractions")):
+            steps_d = getattr(d, cells).astype(np.int64) * 65535 + getattr(d, fracs)
+            steps_h = getattr(h, cells).astype(np.int64) * 65535 + getattr(h, fracs)
+            assert np.max(np.abs(steps_d - steps_h)) <= 2
+        np.testing.assert_array_equal(d.core_status, d.inverse_status)
+        np.testing.assert_array_equal(d.full_core_status, d.full_status)
+        edge = 6.0 / (d.levels - 1)  # m = 1: i_lo = -l, L cells over [-l, 6]
+        inputs = -edge + (d.core_cells + d.core_fractions / lib.TSA_PREISACH_FRACTION_ONE) * edge
+        np.testing.assert_allclose(inputs, d.inverse_inputs, rtol=0, atol=1.01 * edge / 65535 + 1e-5)
+        full = -edge + (d.full_core_cells + d.full_core_fractions / lib.TSA_PREISACH_FRACTION_ONE) * edge
+        np.testing.assert_allclose(full, d.full_inputs, rtol=0, atol=1.01 * edge / 65535 + 1e-5)
+
+
 def test_algorithm1_equals_host(results: tuple[bp.DeviceResults, bp.DeviceResults]) -> None:
     device, host = results
     d, h = device.configs[1], host.configs[1]

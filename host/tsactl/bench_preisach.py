@@ -2,8 +2,9 @@
 
 * Device: ``tests/c/avr_preisach_bench.c`` built for the ATmega2560 (-Os) and run in libsimavr
   (``tests/c/simavr_cycles.c`` through ``tsactl.models_bench``): cycles per call (mean and max over
-  long seeded random sequences) of the forward step, the cached output, the exact inverse and
-  Algorithm 1, and RAM per channel as compiled for the AVR. The same program built for the host
+  long seeded random sequences) of the forward step, the cached output, the exact inverse (the
+  float API, and its integer core on the same states and targets: what the firmware's tick runs)
+  and Algorithm 1, and RAM per channel as compiled for the AVR. The same program built for the host
   gives the reference results ``tests/test_preisach_avr.py`` compares value by value.
 * Host (process timers, this machine): identification at L = 30 from 100,000 samples (the issue's
   2 s budget), the C operator's forward step, the exact inverse against Algorithm 1.
@@ -32,6 +33,7 @@ F_CPU_HZ = 16_000_000
 # call ids of avr_preisach_bench.c, per configuration k (see its header)
 ID_STEP, ID_OUTPUT, ID_INVERSE, ID_RECOMPUTE, ID_TABLE_INIT = 10, 14, 18, 22, 26
 ID_ALG1, ID_INVERSE_ON_ALG1_TARGETS, ID_INVERSE_FULL_STACK, ID_STEP_SLOW = 30, 31, 34, 38
+ID_CORE, ID_CORE_FULL_STACK, ID_COUNTS_OF = 42, 46, 50  # integer core (the firmware's tick path)
 CONFIG_NAMES = ["L=15", "L=20", "L=30", "L=20 case 2"]
 
 
@@ -177,10 +179,17 @@ def device_results() -> list[dict]:
         for label, st in (("step (update + output), random inputs", run.stats[ID_STEP + k]),
                           ("step along a slow random walk", run.stats[ID_STEP_SLOW + k]),
                           ("output (cached)", run.stats[ID_OUTPUT + k]),
-                          ("exact inverse", _merged(run.stats, inverse_ids)),
+                          ("exact inverse, float API", _merged(run.stats, inverse_ids)),
                           ("output recomputed from the extrema (reference)", run.stats[ID_RECOMPUTE + k])):
             add(f"{cfg_name} {label}: mean", st.mean, "cycles")
             add(f"{cfg_name} {label}: max", st.max, "cycles")
+        core, core_full, conv = (run.stats[ID_CORE + k], run.stats[ID_CORE_FULL_STACK + k],
+                                 run.stats[ID_COUNTS_OF + k])
+        add(f"{cfg_name} exact inverse, integer core (firmware tick): mean", core.mean, "cycles")
+        add(f"{cfg_name} exact inverse, integer core (firmware tick): max", core.max, "cycles")
+        add(f"{cfg_name} exact inverse, integer core at a full stack: mean", core_full.mean, "cycles")
+        add(f"{cfg_name} exact inverse, integer core at a full stack: max", core_full.max, "cycles")
+        add(f"{cfg_name} desired output to counts (once per setpoint): max", conv.max, "cycles")
         full = run.stats[ID_INVERSE_FULL_STACK + k]
         add(f"{cfg_name} exact inverse at a full stack (merge accounted): mean", full.mean, "cycles")
         add(f"{cfg_name} exact inverse at a full stack (merge accounted): max", full.max, "cycles")
