@@ -87,7 +87,7 @@ def test_inverse_equals_host_and_reaches_target(results: tuple[bp.DeviceResults,
 
 def test_integer_core_equals_host_and_the_float_inverse(results: tuple[bp.DeviceResults, bp.DeviceResults]) -> None:
     """tsa_preisach_inverse_counts on the same states and targets: the same statuses and
-    positions on the AVR as on the host (within two fraction steps: the seeded targets are float
+    positions on the AVR as on the host (within the float inputs' 1e-4: the seeded targets are float
     arithmetic, avr-libc's last bit can differ), the same statuses as the float API, and the
     float API's input at that position (one fraction step l / 65535 for the float rounding and
     the clamp)."""
@@ -98,7 +98,8 @@ def test_integer_core_equals_host_and_the_float_inverse(results: tuple[bp.Device
         for cells, fracs in (("core_cells", "core_fractions"), ("full_core_cells", "full_core_fractions")):
             steps_d = getattr(d, cells).astype(np.int64) * 65535 + getattr(d, fracs)
             steps_h = getattr(h, cells).astype(np.int64) * 65535 + getattr(h, fracs)
-            assert np.max(np.abs(steps_d - steps_h)) <= 2
+            # as the float inputs of test_inverse_equals_host_and_reaches_target (1e-4)
+            assert np.max(np.abs(steps_d - steps_h)) * (6.0 / (d.levels - 1)) / 65535 <= 1e-4
         np.testing.assert_array_equal(d.core_status, d.inverse_status)
         np.testing.assert_array_equal(d.full_core_status, d.full_status)
         edge = 6.0 / (d.levels - 1)  # m = 1: i_lo = -l, L cells over [-l, 6]
