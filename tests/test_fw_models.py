@@ -11,6 +11,7 @@ and the host lookup (`tsa_coil_lut_turns`) of the same table."""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -186,9 +187,9 @@ def test_upload_refusals_name_the_problem_and_keep_the_old_model() -> None:
     assert abs(after["hyst_predicted"] - 30.0) < 0.5 and abs(angle - 30.0) < 0.5
 
 
-def tcs_lut(points: int = 96):
+def tcs_lut(points: int = 96, start_turns: float = 25.0):
     """A Model 3 stroke (9 identical coils from 32 to 38.7 turns, 8.2 mm each, TSA twisting
-    before), its device lookup table from 25 turns."""
+    before), its device lookup table from ``start_turns``."""
     m = ffi.new("tsa_coil_model_t *")
     assert lib.tsa_coil_model3_init(m, 9, 32.0, 38.7, 0.0107, math.radians(13.5)) == lib.TSA_OK
     twist = ffi.new("tsa_kin_params_t *")
@@ -196,7 +197,7 @@ def tcs_lut(points: int = 96):
     s = ffi.new("tsa_coil_stroke_t *")
     assert lib.tsa_coil_stroke_init(s, twist, m) == lib.TSA_OK
     lut = ffi.new("tsa_coil_lut_t *")
-    assert lib.tsa_coil_lut_build(lut, s, 25.0, points) == lib.TSA_OK
+    assert lib.tsa_coil_lut_build(lut, s, start_turns, points) == lib.TSA_OK
     return lut
 
 
@@ -295,3 +296,201 @@ def test_hysteretic_space_with_telemetry_off_feeds_every_tick_and_still_tracks()
         diag = link.call("get_diag")
         link.close()
     assert diag["tick_overruns"] == 0
+
+
+# ----------------------------------------------------------------------------- streamed model spaces
+
+STREAM_TICK_US = 16000  # the experiments' tick on the simulated board (the host keeps the ring fed)
+
+
+def lut_breakpoints(lut) -> tuple[np.ndarray, np.ndarray]:
+    n = int(lut.n_points)
+    return np.array([lut.contraction_m[k] for k in range(n)]), np.array(
+        [lut.intercept_turns[min(k, n - 2)] + lut.slope_turns_per_m[min(k, n - 2)] * lut.contraction_m[k]
+         for k in range(n)])
+
+
+def path(points: list[float], rate: float, period: float) -> np.ndarray:
+    """Straight segments through ``points`` at ``rate`` per second, sampled every ``period``."""
+    knots = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(points)) / rate)])
+    return np.interp(np.arange(0.0, knots[-1] + period / 2, period), knots, points)
+
+
+def test_mixed_stream_turns_hysteretic_and_tcs_columns_match_the_host_models() -> None:
+    """One stream, three spaces: channel 2 in turns, the finger (1) in hysteretic output (deg),
+    the TCS (4) in contraction (m). Every tick's turns target on the device against the host's
+    shared C models fed the same state: the exact inverse from the memory state the device
+    reports (the host operator fed each frame's measured turns), run only when the desired value
+    changes, and the lookup of the same table; the finger reaches the desired angles (ground
+    truth)."""
+    require_sim()
+    from tsactl.experiments import FullTelemetryBuffer
+    from tsactl.trajectory import Trajectory
+
+    model = finger_model()
+    lut = tcs_lut(start_turns=0.0)
+    c_bp, t_bp = lut_breakpoints(lut)
+    period = STREAM_TICK_US * 1e-6
+    # finger desired on a 0.01 deg grid: the telemetry's hundredths then name the exact float streamed
+    angle = np.round(path([2.5, 30.0, 15.0, 40.0, 25.0], 5.0, period), 2)
+    n = angle.size
+    turns = np.linspace(0.5, 4.0, n)  # strictly rising: a frame's channel-2 target names its row
+    contraction = np.linspace(c_bp[0] + 1e-4, float(np.interp(10.0, t_bp, c_bp)), n).astype(np.float32)
+    ideal = PreisachOperator(model).track(angle)
+    assert ideal["reachable"].all()  # along the ideal path every row is reachable (a fair request)
+    with SimulatedBoard(elf=FW_ELF, channel_plants=RIG_PLANTS, params={FINGER: FINGER_PLANT}) as board:
+        with Board.connect(board.url, reply_timeout_s=5.0) as dev:
+            dev.tlm = FullTelemetryBuffer()
+            dev.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 1,
+                                      "tick_period_us": STREAM_TICK_US})
+            dev.set_telemetry(1)
+            dev.set_params("channel", {"setpoint_space": p.SETPOINT_SPACES["hysteretic"], "kp_v_per_rev": 8.0,
+                                       "limit_min_rev": -0.5, "limit_max_rev": 26.5, "stall_time_ms": 0},
+                           channel=FINGER + 1)
+            dev.set_params("channel", {"setpoint_space": p.SETPOINT_SPACES["tcs_contraction"], "kp_v_per_rev": 3.0,
+                                       "limit_min_rev": -1.0, "limit_max_rev": 40.0, "stall_time_ms": 0},
+                           channel=TCS + 1)
+            dev.set_params("channel", {"kp_v_per_rev": 8.0, "stall_time_ms": 0}, channel=2)
+            dev.telemetry(clear=True)
+            dev.upload_preisach(model, FINGER + 1)
+            dev.upload_tcs_lut(lut, TCS + 1)
+            traj = Trajectory(np.arange(n) * period, np.column_stack([angle, turns, contraction]), (1, 2, 4),
+                              "mixed", "hold", "mixed-space stream")
+            result = dev.stream(traj, pipeline=2, wall_timeout_s=120.0)
+            dev.diag()  # a fresh measurement window for the hold
+            t_end = board.sim_time_s() + 3.0
+            while board.sim_time_s() < t_end:
+                time.sleep(0.01)
+            diag = dev.diag()
+            tel = dev.telemetry()
+        truth = board.truth()
+    assert result.rows_sent == n
+    first = int(np.argmax(~np.isnan(tel["hyst_predicted_centi"])))  # the first frame with the model
+    tick = tel["tick"][first:]
+    assert np.all(np.diff(tick) == 1), "telemetry frames were lost"
+    sp = np.rint(tel["setpoint_rev"][first:] * CPR).astype(int)
+    meas = tel["measured_rev"][first:]
+    pred = tel["hyst_predicted_centi"][first:]
+    desired_tlm = tel["hyst_desired_centi"][first:]
+    faults = tel["faults"][first:]
+    row_counts = np.rint(turns.astype(np.float32).astype(np.float64) * CPR).astype(int)
+    host = PreisachOperator(model)
+    last_x, last_desired, target = None, None, None
+    hyst_err, tcs_err, checked, inverses = 0, 0.0, 0, 0
+    for i in range(tick.size):
+        x = min(max(float(meas[i, FINGER]), 0.0), 26.0)
+        if x != last_x:
+            host.step(x)
+            last_x = x
+        assert abs(host.output - pred[i]) <= 0.0051, (i, host.output, pred[i])
+        j = int(np.searchsorted(row_counts, sp[i, 1]))
+        if j >= n - 1 or row_counts[j] != sp[i, 1]:
+            continue  # not a streamed row's tick (before the stream, or the final hold)
+        d = float(np.float32(angle[j]))
+        assert desired_tlm[i] == pytest.approx(angle[j], abs=1e-9)
+        if d != last_desired:
+            x_in, _ = host.inverse(d)
+            target = int(np.rint(np.float32(x_in) * np.float32(CPR)))
+            inverses += 1
+        last_desired = d
+        hyst_err = max(hyst_err, abs(sp[i, FINGER] - target))
+        c_turns = host_turns(lut, float(contraction[j]))
+        assert c_turns is not None
+        tcs_err = max(tcs_err, abs(sp[i, TCS] - c_turns * CPR))
+        checked += 1
+    assert checked > 0.9 * n and inverses > 0.9 * n, (checked, inverses, n)
+    assert hyst_err <= 1, hyst_err  # the device's exact inverse = the host's, to one count
+    assert tcs_err <= 0.51, tcs_err
+    assert not np.any(faults[:, [FINGER, TCS]] & F["model"])
+    # the finger followed the desired angles (its sensor) and holds the last one (ground truth)
+    in_stream = np.isin(sp[:, 1], row_counts[:-1])
+    err = tel["sensor_adc0_centi"][first:][in_stream] - desired_tlm[in_stream]
+    assert np.sqrt(np.mean(err**2)) < 1.5
+    assert abs(float(truth["angle_deg"][-1, FINGER]) - angle[-1]) < 0.5
+    assert abs(meas[-1, 1] - turns[-1]) < 0.05 and abs(meas[-1, TCS] - sp[-1, TCS] / CPR) < 0.05, (faults[-1], meas[-1])
+    assert diag["tick_overruns"] == 0
+
+
+def stream_rows(link: FwLink, mask: int, rows: list[list[float]]) -> dict:
+    """One STREAM_SETPOINTS frame at the device's next row (raises Nak)."""
+    first = link.status()["stream_next_row"]
+    value = [list(r) for r in rows] + [[0.0] * 4] * (5 - len(rows))
+    return link.call("stream_setpoints", rows=len(rows), mask=mask, first_row=first, value=value)
+
+
+def test_streamed_model_rows_refusals_flags_underrun_and_space_switch() -> None:
+    require_sim()
+    model = finger_model()
+    lut = tcs_lut()
+    c_lo, c_hi = float(lut.contraction_m[0]), float(lut.contraction_m[lut.n_points - 1])
+    host = PreisachOperator(model)
+    top = host.step(26.0)
+    host.reset()
+    with SimulatedBoard(elf=FW_ELF, channel_plants=RIG_PLANTS, params={FINGER: FINGER_PLANT}) as board:
+        link = finger_link(board)
+        link.set_params("global", {"tick_period_us": STREAM_TICK_US})
+        link.set_params("channel", {"setpoint_space": p.SETPOINT_SPACES["tcs_contraction"], "stall_time_ms": 0,
+                                    "limit_min_rev": 0.0, "limit_max_rev": 40.0}, channel=TCS)
+        refusals = []
+        # no model bound yet: the hysteretic column is refused for that channel
+        with pytest.raises(Nak) as e:
+            stream_rows(link, 1 << FINGER, [[30.0, 0, 0, 0]])
+        refusals.append(("no model", e.value, FINGER))
+        upload(link, int(lib.TSA_MODEL_KIND_PREISACH), FINGER, preisach_model_bytes(model))
+        upload(link, int(lib.TSA_MODEL_KIND_TCS_LUT), TCS, bytes(ffi.buffer(lut)))
+        row0 = link.status()["stream_next_row"]
+        bad = [("nan", [[30.0, 0, 0, c_lo], [math.nan, 0, 0, c_lo]], FINGER, "TSA_ERR_NAN"),
+               ("inf", [[math.inf, 0, 0, c_lo]], FINGER, "TSA_ERR_NAN"),
+               ("above the model's range", [[30.0, 0, 0, c_lo], [top + 0.5, 0, 0, c_lo]], FINGER, "TSA_ERR_RANGE"),
+               ("below the model's range", [[1.0, 0, 0, c_lo]], FINGER, "TSA_ERR_RANGE"),
+               ("beyond the table", [[30.0, 0, 0, c_lo], [30.0, 0, 0, c_hi + 0.01]], TCS, "TSA_ERR_RANGE"),
+               ("before the table", [[30.0, 0, 0, c_lo - 0.001]], TCS, "TSA_ERR_RANGE"),
+               ("tcs nan", [[30.0, 0, 0, math.nan]], TCS, "TSA_ERR_NAN")]
+        for name, rows, ch, _ in bad:
+            with pytest.raises(Nak) as e:
+                stream_rows(link, (1 << FINGER) | (1 << TCS), rows)
+            refusals.append((name, e.value, ch))
+        after_refusals = link.status()["stream_next_row"]
+        # a desired angle inside the declared range, unreachable from the state now (below the
+        # lonely stroke's floor after a rise to 45 deg): appended, input clamped to i_min, flagged
+        link.telemetry.clear()
+        for k in range(0, 40, 5):
+            stream_rows(link, 1 << FINGER, [[2.5 + 1.05 * (k + r), 0, 0, 0] for r in range(5)])
+        link.wait_sim(4.0)
+        risen = link.telemetry[-1]
+        link.call("clear_faults", mask=1 << FINGER)
+        stream_rows(link, 1 << FINGER, [[2.5, 0, 0, 0]])
+        link.wait_sim(0.3)
+        floor_frame = link.telemetry[-1]
+        underrun = link.telemetry[-1]
+        # space switch mid-stream: 60 rising rows queued, then the finger leaves the hysteretic
+        # space; the rows still queued are not served (MODEL), the channel holds its last target
+        link.call("clear_faults", mask=1 << FINGER)
+        link.set_params("global", {"tick_period_us": 32000})  # 60 rows = 1.9 s: queued when the switch comes
+        link.telemetry.clear()
+        for k in range(0, 60, 5):
+            stream_rows(link, 1 << FINGER, [[10.0 + 0.4 * (k + r), 0, 0, 0] for r in range(5)])
+        link.wait_sim(0.5)  # about 15 rows served
+        link.set_params("channel", {"setpoint_space": p.SETPOINT_SPACES["turns"]}, channel=FINGER)
+        switched_at = link.status()["tick"]
+        link.wait_sim(2.5)
+        switch_tel = list(link.telemetry)
+        link.close()
+    for name, nak, ch in refusals:
+        assert nak.field_index == ch, name
+    assert [n.error for _, n, _ in refusals] == ["TSA_ERR_STATE"] + [b[3] for b in bad]
+    assert after_refusals == row0  # nothing appended by a refused frame, not even its good rows
+    assert centi(risen["hyst_desired_centi"]) == pytest.approx(2.5 + 1.05 * 39)
+    assert centi(risen["hyst_predicted_centi"]) == pytest.approx(2.5 + 1.05 * 39, abs=0.6)
+    assert floor_frame["faults"][FINGER] & F["model"]
+    assert floor_frame["setpoint_turns"][FINGER] == 0.0  # clamped to i_min
+    assert centi(floor_frame["hyst_desired_centi"]) == 2.5
+    # the ring ran dry: UNDERRUN, the last desired value (and its target) kept
+    assert underrun["faults"][FINGER] & F["underrun"]
+    before = [t for t in switch_tel if t["tick"] < switched_at - 2]
+    after = [t for t in switch_tel if t["tick"] > switched_at + 2]
+    assert len(before) > 5 and len(after) > 20
+    assert before[-1]["setpoint_turns"][FINGER] > before[0]["setpoint_turns"][FINGER]  # served before
+    held = {t["setpoint_turns"][FINGER] for t in after}
+    assert len(held) == 1, sorted(held)[:5]  # holds its last target
+    assert all(t["faults"][FINGER] & F["model"] for t in after[:10])  # the queued rows were skipped

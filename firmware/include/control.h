@@ -41,8 +41,12 @@ void apply_channel(uint8_t c, const tsa_params_channel_t &p, const tsa_params_gl
 void set_hold(uint8_t mask, const float turns[TSA_NUM_CHANNELS]);
 // Channels in mask (model spaces, accepted by models::accepts) take a desired value and HOLD.
 void set_model_desired(uint8_t mask, const float value[TSA_NUM_CHANNELS]);
-// Append rows (turns) to the stream ring for channels in mask; false if not enough free rows.
-bool stream_push(uint8_t mask, uint8_t rows, const float turns[][TSA_NUM_CHANNELS]);
+// What a stream row's column holds (2 bits per channel c at bit 2c of `kinds`): turns (stored as
+// counts, clamped to the soft limits), or a desired value in a model space (stored as is and
+// served by that model in the tick; a channel no longer in that space skips it, flag MODEL).
+enum : uint8_t { STREAM_COLUMN_COUNTS = 0, STREAM_COLUMN_HYSTERETIC = 1, STREAM_COLUMN_TCS = 2 };
+// Append rows to the stream ring for channels in mask; false if not enough free rows.
+bool stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds);
 uint16_t stream_free();
 void clear_faults(uint8_t mask);
 void estop();

@@ -42,12 +42,26 @@ bool accepts(uint8_t c, uint8_t space);
 // Called by the control module inside its atomic section: the new desired value (finite),
 // `hold_counts` is the channel's current hold target (kept until the model gives one).
 void set_desired_locked(uint8_t c, float value, int32_t hold_counts);
-// Forget the desired value (the channel holds its counts setpoint): clear faults, zero, stop.
+// Forget the desired value (the channel holds its counts setpoint): clear faults, zero, stop,
+// a streamed turns row.
 void forget_locked(uint8_t c);
 
-// Control tick. Once per tick before the channels: feed the Preisach state with the hysteretic
+// Streamed rows in a model space (main loop, on arrival): TSA_OK when `value` may be appended for
+// channel c in `space`: TSA_ERR_NAN (not finite), TSA_ERR_STATE (no model bound to c for that
+// space), TSA_ERR_RANGE (outside the model's declared range: Preisach [lowest, highest] output
+// of any memory state; TCS the table's [first, last] contraction).
+tsa_status_t stream_check(uint8_t c, uint8_t space, float value);
+// In the tick, for a streamed row appended while channel c was in `space`: its desired value.
+// The Preisach inverse runs only when the value differs from the last one. A row the channel
+// can no longer serve (it left that space, or that model is now bound to another channel) is
+// skipped: TSA_FAULT_MODEL in *faults, the channel holds its last turns target.
+void stream_desired_locked(uint8_t c, uint8_t space, float value, int32_t hold_counts, uint8_t *faults);
+
+// Control tick. Once per tick before the channels: feed the Preisach state with the bound
 // channel's measured position when due (feed_due: telemetry sample tick; telemetry_off: no
-// telemetry, feed every tick but let a pending inverse go first).
+// telemetry, feed every tick), in whatever space the channel is (the memory follows the input
+// actually applied), and once right after a commit. A new desired value's inverse runs after
+// the feed, in the same tick, from the state just fed.
 void tick_feed(bool feed_due, bool telemetry_off, int32_t position_counts, float inv_cpr);
 // Per channel: true and *target (counts) when the channel is model-driven; flags go to *faults.
 bool tick_target(uint8_t c, float cpr, int32_t *target, uint8_t *faults);

@@ -37,7 +37,10 @@ enum { OUT_DRIVE = 0, OUT_COAST = 1, OUT_BRAKE = 2 };
 control::ChannelGains gains[TSA_NUM_CHANNELS];
 ChannelState state[TSA_NUM_CHANNELS];
 
-int32_t stream_rows[FW_STREAM_ROWS][TSA_NUM_CHANNELS];  // counts
+// A row's slot holds counts, or the float bits of a desired value in a model space: the row's
+// kind byte says which, per channel (control::STREAM_COLUMN_*, 2 bits each), fixed on arrival.
+int32_t stream_rows[FW_STREAM_ROWS][TSA_NUM_CHANNELS];
+uint8_t stream_kinds[FW_STREAM_ROWS];
 volatile uint8_t stream_head;  // main loop writes
 volatile uint8_t stream_tail;  // tick reads
 
@@ -109,15 +112,25 @@ void control_channel(uint8_t c, int16_t raw, const int32_t *row)
     int32_t sp = s.hold;
     if (s.mode == TSA_SP_MODE_STREAM) {
         if (row != nullptr) {
-            sp = row[c];
-            s.hold = sp;  // an underrun holds the last streamed setpoint
+            uint8_t kind = (uint8_t)((stream_kinds[stream_tail] >> (2u * c)) & 3u);
+            if (kind == control::STREAM_COLUMN_COUNTS) {
+                sp = row[c];
+                s.hold = sp;  // an underrun holds the last streamed setpoint
+                models::forget_locked(c);
+            } else {
+                float desired;
+                memcpy(&desired, &row[c], sizeof(desired));
+                models::stream_desired_locked(
+                    c, kind == control::STREAM_COLUMN_HYSTERETIC ? TSA_SPACE_HYSTERETIC : TSA_SPACE_TCS_CONTRACTION,
+                    desired, s.hold, &s.faults);
+            }
         } else {
-            s.faults |= TSA_FAULT_UNDERRUN;
+            s.faults |= TSA_FAULT_UNDERRUN;  // a model channel keeps its last desired value
         }
     }
-    // Model spaces (hysteretic, TCS): the model gives the turns target (models.cpp).
+    // Model spaces (hysteretic, TCS), held or streamed: the model gives the turns target (models.cpp).
     int32_t model_target;
-    if (s.mode == TSA_SP_MODE_HOLD && models::tick_target(c, g.cpr, &model_target, &s.faults)) {
+    if (models::tick_target(c, g.cpr, &model_target, &s.faults)) {
         sp = model_target;
         s.hold = model_target;
     }
@@ -437,7 +450,7 @@ void set_model_desired(uint8_t mask, const float value[TSA_NUM_CHANNELS])
 
 uint16_t stream_free() { return (uint16_t)(FW_STREAM_ROWS - 1u - stream_used()); }
 
-bool stream_push(uint8_t mask, uint8_t rows, const float turns[][TSA_NUM_CHANNELS])
+bool stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds)
 {
     if (rows > stream_free()) {
         return false;
@@ -445,9 +458,14 @@ bool stream_push(uint8_t mask, uint8_t rows, const float turns[][TSA_NUM_CHANNEL
     uint8_t head = stream_head;
     uint8_t clamped = 0;
     for (uint8_t r = 0; r < rows; ++r) {
+        stream_kinds[head] = kinds;
         for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+            if ((kinds >> (2u * c)) & 3u) {
+                memcpy(&stream_rows[head][c], &values[r][c], sizeof(float));  // desired value, converted in the tick
+                continue;
+            }
             const ChannelGains &g = gains[c];
-            float t = turns[r][c];
+            float t = values[r][c];
             if (t > g.limit_max) {
                 t = g.limit_max;
                 clamped |= (uint8_t)(1u << c);

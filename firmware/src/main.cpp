@@ -182,7 +182,7 @@ tsa_status_t to_turns(uint8_t c, float value, float *turns)
         return TSA_OK;
     }
     if (p.setpoint_space == TSA_SPACE_HYSTERETIC || p.setpoint_space == TSA_SPACE_TCS_CONTRACTION) {
-        return TSA_ERR_STATE;  // model spaces take HOLD setpoints only (converted in the tick)
+        return TSA_ERR_STATE;  // model spaces: converted by the model in the tick, not here
     }
     tsa_kin_params_t kin;
     kin.L0_m = p.tsa_L0_m;
@@ -306,11 +306,31 @@ void cmd_stream()
         }
         return;
     }
+    // Model-space columns keep the desired value (checked against the model now, converted by it
+    // in the tick); the others are turned into turns here. Any bad value: NAK naming the channel,
+    // nothing appended.
+    uint8_t kinds = 0;
+    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+        uint8_t space = params_channel[c].setpoint_space;
+        if (m.mask & (1u << c)) {
+            if (space == TSA_SPACE_HYSTERETIC) {
+                kinds |= (uint8_t)(control::STREAM_COLUMN_HYSTERETIC << (2u * c));
+            } else if (space == TSA_SPACE_TCS_CONTRACTION) {
+                kinds |= (uint8_t)(control::STREAM_COLUMN_TCS << (2u * c));
+            }
+        }
+    }
     for (uint8_t r = 0; r < m.rows; ++r) {
         for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
             turns_rows[r][c] = 0.0f;
             if (m.mask & (1u << c)) {
-                tsa_status_t st = to_turns(c, m.value[r][c], &turns_rows[r][c]);
+                tsa_status_t st;
+                if ((kinds >> (2u * c)) & 3u) {
+                    st = models::stream_check(c, params_channel[c].setpoint_space, m.value[r][c]);
+                    turns_rows[r][c] = m.value[r][c];
+                } else {
+                    st = to_turns(c, m.value[r][c], &turns_rows[r][c]);
+                }
                 if (st != TSA_OK) {
                     nak((uint8_t)st, c);
                     return;
@@ -318,7 +338,7 @@ void cmd_stream()
             }
         }
     }
-    if (!control::stream_push(m.mask, m.rows, turns_rows)) {
+    if (!control::stream_push(m.mask, m.rows, turns_rows, kinds)) {
         nak(TSA_ERR_SIZE);  // more rows than free slots: nothing appended
         return;
     }

@@ -46,14 +46,14 @@ struct Hyst {
     volatile uint8_t status;  // MODEL_*
     uint8_t channel;
     uint8_t has_desired;
-    uint8_t new_desired;      // run the inverse at the next opportunity
-    uint8_t pending_feed;
-    uint8_t fed_now;          // the state was fed in this tick: the inverse waits one tick
+    uint8_t new_desired;      // run the inverse at the next tick
+    uint8_t pending_feed;     // feed at the next tick whether due or not (after a commit)
     uint8_t fed_valid;
     int32_t fed_counts;
     int32_t target_counts;
     uint32_t feeds;
     float desired, predicted, input_turns;
+    float out_lo, out_hi;     // declared range: the lowest and highest output of any memory state
 };
 struct Tcs {
     volatile uint8_t status;
@@ -112,15 +112,20 @@ static tsa_status_t commit_preisach(uint8_t channel, uint16_t size, uint8_t *che
     tsa_preisach_state_init(&hyst_state, hyst_table());
     float out = 0.0f;
     tsa_preisach_output(hyst_table(), &hyst_state, &out);
+    // The initial state (every rho and mu relay down) and the top (every relay up at i_max) are
+    // the output's extremes over all states (rho, mu share one sign: preisach.h, cases 1 and 2).
+    float top = hyst_table()->bias + hyst_table()->total;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         // A new model gives the old desired output a new meaning: the channel holds until told.
         hyst.channel = channel;
         hyst.has_desired = 0;
         hyst.new_desired = 0;
-        hyst.pending_feed = 0;
+        hyst.pending_feed = 1;  // the fresh state takes the measured input at the next tick
         hyst.fed_valid = 0;
         hyst.feeds = 0;
+        hyst.out_lo = out < top ? out : top;
+        hyst.out_hi = out < top ? top : out;
         hyst.predicted = out;
         hyst.input_turns = hyst_state.extrema[0];
         hyst.status = MODEL_READY;
@@ -219,6 +224,54 @@ void set_desired_locked(uint8_t c, float value, int32_t hold_counts)
     }
 }
 
+tsa_status_t stream_check(uint8_t c, uint8_t sp, float value)
+{
+    if (!isfinite(value)) {
+        return TSA_ERR_NAN;
+    }
+    if (!accepts(c, sp)) {
+        return TSA_ERR_STATE;
+    }
+    if (sp == TSA_SPACE_HYSTERETIC) {
+        return value < hyst.out_lo || value > hyst.out_hi ? TSA_ERR_RANGE : TSA_OK;
+    }
+    // The lookup's own range test, on the table the tick will use (main loop: no commit between).
+    float turns = 0.0f;
+    tsa_status_t st = tsa_coil_lut_turns(&tcs_lut, value, &turns);
+    return st == TSA_OK ? TSA_OK : TSA_ERR_RANGE;
+}
+
+static inline uint32_t float_bits(float v)
+{
+    uint32_t b;
+    memcpy(&b, &v, sizeof(b));
+    return b;
+}
+
+void stream_desired_locked(uint8_t c, uint8_t sp, float value, int32_t hold_counts, uint8_t *faults)
+{
+    if (space[c] != sp || !accepts(c, sp)) {
+        *faults |= TSA_FAULT_MODEL;  // appended in a space the channel has left: not served
+        return;
+    }
+    if (sp == TSA_SPACE_HYSTERETIC) {
+        if (!hyst.has_desired) {
+            hyst.target_counts = hold_counts;
+            hyst.new_desired = 1;
+        } else if (float_bits(value) != float_bits(hyst.desired)) {  // integer compare: cheap on the AVR
+            hyst.new_desired = 1;
+        }
+        hyst.desired = value;
+        hyst.has_desired = 1;
+    } else {
+        if (!tcs.has_desired) {
+            tcs.target_counts = hold_counts;
+        }
+        tcs.desired_m = value;
+        tcs.has_desired = 1;
+    }
+}
+
 void forget_locked(uint8_t c)
 {
     if (hyst.channel == c) {
@@ -232,15 +285,10 @@ void forget_locked(uint8_t c)
 
 void tick_feed(bool feed_due, bool telemetry_off, int32_t position_counts, float inv_cpr)
 {
-    hyst.fed_now = 0;
-    if (hyst.status != MODEL_READY || space[hyst.channel] != TSA_SPACE_HYSTERETIC) {
+    if (hyst.status != MODEL_READY) {
         return;
     }
     if (!(feed_due || telemetry_off || hyst.pending_feed)) {
-        return;
-    }
-    if (telemetry_off && hyst.new_desired) {
-        hyst.pending_feed = 1;  // the inverse goes first; feed next tick (one heavy call per tick)
         return;
     }
     hyst.pending_feed = 0;
@@ -259,7 +307,6 @@ void tick_feed(bool feed_due, bool telemetry_off, int32_t position_counts, float
         hyst.input_turns = input;
         hyst.fed_counts = position_counts;
         hyst.fed_valid = 1;
-        hyst.fed_now = 1;
         hyst.feeds++;
     }
 }
@@ -270,7 +317,7 @@ bool tick_target(uint8_t c, float cpr, int32_t *target, uint8_t *faults)
         if (!hyst.has_desired) {
             return false;
         }
-        if (hyst.status == MODEL_READY && hyst.new_desired && !hyst.fed_now) {
+        if (hyst.status == MODEL_READY && hyst.new_desired) {
             hyst.new_desired = 0;
             float input = 0.0f;
             tsa_status_t st = tsa_preisach_inverse(hyst_table(), &hyst_state, hyst.desired, &input);
@@ -358,6 +405,8 @@ void set_space(uint8_t, uint8_t) {}
 bool accepts(uint8_t, uint8_t) { return false; }
 void set_desired_locked(uint8_t, float, int32_t) {}
 void forget_locked(uint8_t) {}
+tsa_status_t stream_check(uint8_t, uint8_t, float) { return TSA_ERR_STATE; }
+void stream_desired_locked(uint8_t, uint8_t, float, int32_t, uint8_t *faults) { *faults |= TSA_FAULT_MODEL; }
 void tick_feed(bool, bool, int32_t, float) {}
 bool tick_target(uint8_t, float, int32_t *, uint8_t *) { return false; }
 uint8_t hyst_channel() { return TSA_NO_FIELD; }
