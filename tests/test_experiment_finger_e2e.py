@@ -16,9 +16,16 @@ from tsactl.sim import SimulatedBoard
 ROOT = Path(__file__).resolve().parent.parent
 ELF = ROOT / "build" / "firmware" / "tsa_firmware.elf"
 
-# Intermittent: about 1 run in 3 a recording ends with no angle reading (ExperimentError in
-# finger_e2e); excluded from `make test` until the cause is found (`make test-unstable`).
-pytestmark = [pytest.mark.sim, pytest.mark.unstable]
+
+
+def test_telemetry_takes_have_every_field_also_when_empty() -> None:
+    """The cause of the old intermittent "no angle reading": a recording's columns were named by
+    its last telemetry take, and an empty take (no frame within 50 ms: a stalled simulator on a
+    loaded host) lacked the ADC0 angle field, so the whole recording read as NaN."""
+    buf = ex.FullTelemetryBuffer()
+    empty = buf.take()
+    assert ex.finger_sensor_field() in empty and "hyst_predicted_centi" in empty
+    assert all(v.shape[0] == 0 for v in empty.values())
 
 
 @pytest.fixture(scope="module")
@@ -33,6 +40,7 @@ def run(tmp_path_factory):
     return result, truth
 
 
+@pytest.mark.sim
 def test_logged_angle_is_the_fingers_true_angle(run):
     result, truth = run
     cols = np.genfromtxt(result.logs["identification"], delimiter=",", names=True)
@@ -47,6 +55,7 @@ def test_logged_angle_is_the_fingers_true_angle(run):
         assert np.min(np.abs(t_angle[near] - y)) < 0.25, (x, y)  # 0.11 deg per ADC count
 
 
+@pytest.mark.sim
 def test_proposed_operator_beats_the_conventional_one(run):
     result, _ = run
     idr, val = result.identification_rms_deg, result.validation_rms_deg
@@ -54,7 +63,24 @@ def test_proposed_operator_beats_the_conventional_one(run):
     assert val[1] < val[0] and val[1] < 2.0
 
 
-def test_inverse_compensated_tracking(run):
-    result, _ = run
-    assert result.tracking_unreachable == 0
-    assert result.tracking_rms_deg < 1.5
+@pytest.mark.sim
+def test_device_compensated_tracking_by_model(run):
+    """The device's exact inverse (desired angles streamed in the hysteretic space) of the
+    expanded model tracks best, the conventional model worse, no hysteresis model worst; the
+    device's predicted output equals the host operator fed the same measured turns."""
+    result, truth = run
+    trk = result.tracking
+    assert set(trk) == set(ex.FINGER_COMPENSATIONS)
+    assert trk["expanded"].unreachable == 0
+    assert trk["expanded"].rms_deg < 1.5
+    assert trk["expanded"].rms_deg < trk["conventional"].rms_deg < trk["none"].rms_deg
+    for comp in ("expanded", "conventional"):
+        assert trk[comp].predicted_vs_host_deg < 0.02, comp  # telemetry hundredths, plus rounding
+    # the device's desired values (telemetry, hundredths) are the streamed rows, in their order
+    cols = np.genfromtxt(result.logs["tracking_expanded"], delimiter=",", names=True)
+    dev = cols["device_desired"]
+    assert np.isfinite(dev).all()
+    rows = np.unique(np.round(cols["desired_scheduled"], 2))
+    assert np.max(np.abs(rows[np.clip(np.searchsorted(rows, dev), 0, rows.size - 1)] - dev)) < 0.1
+    if trk["expanded"].underruns == 0:  # then the rows played on schedule
+        assert np.max(np.abs(dev - cols["desired_scheduled"])) < 0.006

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsactl.board import TELEMETRY_DTYPE, TelemetryBuffer
+from tsactl.protocol import SETPOINT_SPACES
 from tsactl.trajectory import Trajectory, TrajectoryError
 
 FloatArray = NDArray[np.float64]
@@ -52,6 +53,9 @@ _KNOWN_TLM = {"tick", "setpoint_turns", "measured_turns", "effort_mv", "faults",
               "rx_overruns", "duplicates"}
 _SENSOR_WORDS = ("contraction", "length", "position")
 AMPLITUDE_MODES = ("constant", "rising", "falling")
+#: setpoint spaces whose values the device turns into motor turns with an uploaded model
+#: (docs/protocol.md): trajectory space name -> the channel's setpoint_space code
+MODEL_SPACES: dict[str, int] = {name: SETPOINT_SPACES[name] for name in ("hysteretic", "tcs_contraction")}
 
 
 class ExperimentError(ValueError):
@@ -154,16 +158,21 @@ def _unit_to_mm(name: str) -> float:
 
 class FullTelemetryBuffer(TelemetryBuffer):
     """TelemetryBuffer whose ``take`` also returns every field it does not know (e.g. sensor
-    readings the firmware adds to tsa_msg_telemetry_t), as float arrays, (n, k) for arrays."""
+    readings the firmware adds to tsa_msg_telemetry_t), as float arrays, (n, k) for arrays.
+
+    Every take has the same keys, also when no frame arrived since the last one (a stalled link
+    or simulator), and all its columns come from one set of frames taken under the lock."""
 
     def take(self, clear: bool = True) -> dict[str, np.ndarray]:
         with self._lock:
-            rows = list(self._rows)
-        out = super().take(clear)
-        if not rows:
-            for name in sensor_fields():
-                out[name] = np.zeros((0,) + TELEMETRY_DTYPE.fields[name][0].shape)
-            return out
+            rows = self._rows
+            if clear:
+                self._rows = []
+            else:
+                rows = list(rows)
+        snapshot = TelemetryBuffer()  # the base decoding, of exactly these frames
+        snapshot._rows = rows
+        out = snapshot.take()
         rec = np.frombuffer(b"".join(raw for _, raw in rows), dtype=TELEMETRY_DTYPE)
         for name in TELEMETRY_DTYPE.names or ():
             if name not in _KNOWN_TLM:
@@ -204,14 +213,20 @@ class Recording:
     contraction_mm: FloatArray
     contraction_source: str
     meta: dict[str, Any] = field(default_factory=dict)
+    #: a model-space stream's columns after LOG_COLUMNS: ``desired_scheduled`` (the trajectory at
+    #: the row's time: after an underrun the device plays later rows later), and for the
+    #: hysteretic space the device's ``device_desired`` / ``predicted`` (telemetry, the row played)
+    extra: dict[str, FloatArray] = field(default_factory=dict)
 
     def write(self, path: str | Path) -> Path:
-        """CSV (LOG_COLUMNS) plus a JSON sidecar ``<path>.json``."""
+        """CSV (LOG_COLUMNS, then the ``extra`` columns) plus a JSON sidecar ``<path>.json``."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        data = np.column_stack([self.time_s, self.turns, self.contraction_mm, self.setpoint_turns, self.effort_V])
-        np.savetxt(path, data, delimiter=",", header=",".join(LOG_COLUMNS), comments="", fmt="%.6f")
-        side = {"protocol": self.name, "columns": LOG_COLUMNS, "rows": int(self.time_s.size),
+        columns = LOG_COLUMNS + list(self.extra)
+        data = np.column_stack([self.time_s, self.turns, self.contraction_mm, self.setpoint_turns, self.effort_V,
+                                *self.extra.values()])
+        np.savetxt(path, data, delimiter=",", header=",".join(columns), comments="", fmt="%.6f")
+        side = {"protocol": self.name, "columns": columns, "rows": int(self.time_s.size),
                 "contraction_source": self.contraction_source, **self.meta}
         path.with_suffix(path.suffix + ".json").write_text(json.dumps(side, indent=1, default=str) + "\n")
         return path
@@ -326,13 +341,18 @@ class TcsSession:
     def run(self, traj: Trajectory, name: str, progress: ProgressFn | None = None,
             settle_s: float = 0.2) -> Recording:
         """Move to the trajectory's first setpoint, stream it while collecting telemetry, and
-        return the recording (contraction from the sensor telemetry, else the simulator)."""
-        if traj.channels != (self.channel,) or traj.space != "motor_rev":
-            raise ExperimentError(f"protocol trajectories are motor turns on channel {self.channel}; got "
-                                  f"{traj.space} on {traj.channels}")
+        return the recording (contraction from the sensor telemetry, else the simulator).
+
+        A trajectory in a model space (MODEL_SPACES: desired outputs the device turns into motor
+        turns) is streamed as it is, from where the channel is (the caller has put the channel
+        in that space with its model; no move first)."""
+        if traj.channels != (self.channel,) or not (traj.space == "motor_rev" or traj.space in MODEL_SPACES):
+            raise ExperimentError(f"protocol trajectories are on channel {self.channel} in motor_rev or a model "
+                                  f"space ({', '.join(MODEL_SPACES)}); got {traj.space} on {traj.channels}")
         board = self.board
         board.clear_faults()
-        self.move_to(float(traj.setpoints[0, 0]))
+        if traj.space == "motor_rev":
+            self.move_to(float(traj.setpoints[0, 0]))
         board.telemetry(clear=True)
         chunks: list[dict[str, np.ndarray]] = []
         done = threading.Event()
@@ -352,7 +372,7 @@ class TcsSession:
         finally:
             done.set()
             th.join(timeout=5)
-        tlm = {k: np.concatenate([c[k] for c in chunks if k in c]) for k in chunks[-1]}
+        tlm = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[-1]}  # every take has every key
         first = result.first_push_tick
         tick = tlm["tick"]
         keep = tick > (first if first is not None else tick[0] - 1)
@@ -367,8 +387,15 @@ class TcsSession:
                 "telemetry_tick_gaps": board.tlm.tick_gaps, "firmware_build_id": board.hello.get("build_id")}
         if self.sim is not None:
             meta["simulated_tcs_load_g"] = self._sim_params().get("load_g")
+        extra: dict[str, FloatArray] = {}
+        if traj.space in MODEL_SPACES:
+            meta["space"] = traj.space
+            extra["desired_scheduled"] = np.interp(t_dev, traj.time_s, traj.setpoints[:, 0])
+            if traj.space == "hysteretic":
+                extra["device_desired"] = tlm["hyst_desired_centi"][keep]
+                extra["predicted"] = tlm["hyst_predicted_centi"][keep]
         return Recording(name, t_dev, turns, tlm["setpoint_rev"][keep, c], tlm["effort_V"][keep, c], contraction,
-                         source, meta)
+                         source, meta, extra)
 
     def _contraction(self, tlm: dict[str, np.ndarray], keep: NDArray[np.bool_], tick: NDArray[np.int64],
                      turns: FloatArray) -> tuple[FloatArray, str]:
@@ -557,7 +584,7 @@ def rms_forward(measured: FloatArray, desired: FloatArray, reference: FloatArray
     return rms_error(measured[sel], desired[sel])
 
 
-__all__ = ["AMPLITUDE_MODES", "decode_field", "finger_sensor_field", "FingerE2EResult", "finger_e2e", "finger_e2e_table", "path_trajectory", "E2EResult", "e2e_table", "tcs_e2e", "ExperimentError", "FullTelemetryBuffer", "LOG_COLUMNS", "MinLoadResult", "MinLoadTrial",
+__all__ = ["AMPLITUDE_MODES", "decode_field", "finger_sensor_field", "FINGER_COMPENSATIONS", "FingerE2EResult", "FingerTracking", "finger_e2e", "finger_e2e_table", "path_trajectory", "E2EResult", "e2e_table", "tcs_e2e", "ExperimentError", "FullTelemetryBuffer", "LOG_COLUMNS", "MODEL_SPACES", "MinLoadResult", "MinLoadTrial",
            "Recording", "TCS_CHANNEL", "TcsSession", "TrainState", "min_load", "ramp_trajectory", "rms_forward",
            "sensor_fields", "step_levels", "steps_trajectory", "train", "triangle_peaks", "triangle_trajectory",
            "TrajectoryError"]
@@ -579,6 +606,8 @@ class E2EResult:
     tracking_setpoints: str
     device_hold_desired_mm: list[float] = field(default_factory=list)  # device TCS space check (empty: not run)
     device_hold_measured_mm: list[float] = field(default_factory=list)
+    #: tracking: max |device turns target - host lookup of the same row| (None: underruns shifted the rows)
+    device_lut_vs_host_turns: float | None = None
 
     @property
     def device_hold_rms_mm(self) -> float | None:
@@ -593,9 +622,10 @@ def tcs_e2e(session: TcsSession, out_dir: str | Path, *, low_turns: float = 32.0
             progress: Callable[[str], None] | None = None, attempts: int = 3, device_check: bool = True) -> E2EResult:
     """Identification (one forward stroke low -> high at ``rate_rev_s``), validation (``cycles``
     triangle cycles of falling amplitude, forward strokes, each model's prediction), then
-    inverse-compensated tracking (``cycles`` triangles of rising amplitude in contraction, turned
-    into turn setpoints on the host by the device lookup table built from Model 2, streamed;
-    forward strokes, measured vs desired). Each protocol starts from the untwisted string
+    inverse-compensated tracking (``cycles`` triangles of rising amplitude in contraction: the
+    lookup table built from Model 2 uploaded to the device, the desired contraction streamed in
+    its TCS contraction space, the device's lookup every tick; forward strokes, measured vs the
+    desired row played; the host lookup cross-checks the device's turns). Each protocol starts from the untwisted string
     (untwist to 0, pre-twist to ``low_turns``), as the rig does. Logs go to ``out_dir``."""
     from tsactl import tcs  # noqa: PLC0415
 
@@ -650,17 +680,49 @@ def tcs_e2e(session: TcsSession, out_dir: str | Path, *, low_turns: float = 32.0
     period = session.board.tick_period_s
     t_grid = np.arange(0.0, knots_t[-1] + period / 2, period)
     desired_m = np.interp(t_grid, knots_t, points)
-    cmd, status = tcs.lut_turns(lut, desired_m)
+    cmd, status = tcs.lut_turns(lut, desired_m)  # the host's lookup: the start point and the cross-check
     if np.any(status != 0):
         raise ExperimentError("a desired contraction fell outside the lookup table")
-    traj = Trajectory(t_grid, cmd[:, None], (session.channel,), "motor_rev", "linear",
-                      f"inverse-compensated tracking: {cycles} contraction triangles of rising amplitude")
-    trk = protocol(traj, "tracking")
-    desired_mm = np.interp(trk.time_s, t_grid, desired_m) * 1e3
-    tracking = rms_forward(trk.contraction_mm, desired_mm, np.interp(trk.time_s, t_grid, desired_m))
+    # Device compensation: the table uploaded, the channel in the TCS contraction space, the
+    # desired contraction streamed; the device looks up the turns every tick.
+    board, ch = session.board, session.channel
+    board.upload_tcs_lut(lut, ch)
+    traj = Trajectory(t_grid, desired_m[:, None], (ch,), "tcs_contraction", "linear",
+                      f"inverse-compensated tracking: {cycles} contraction triangles of rising amplitude, "
+                      "device lookup")
+    turns_space = int(session.channel_params["setpoint_space"])
+    for attempt in range(1, attempts + 1):
+        say(f"tracking: untwist, twist to the table's turns for {desired_m[0] * 1e3:.2f} mm, stream {traj.description}")
+        session.move_to(0.0)
+        session.move_to(float(cmd[0]))
+        board.set_params("channel", {"setpoint_space": MODEL_SPACES["tcs_contraction"]}, channel=ch)
+        try:
+            trk = session.run(traj, "tracking")
+        finally:
+            board.set_params("channel", {"setpoint_space": turns_space}, channel=ch)
+            board.hold({ch: session.measured_turns()})
+        if trk.meta["underruns"] == 0:
+            break
+        say(f"tracking: {trk.meta['underruns']} underruns (the host fell behind); "
+            + ("repeating" if attempt < attempts else "keeping this run"))
+    trk.meta["attempts"] = attempt
+    if not np.isfinite(trk.contraction_mm).all():
+        raise ExperimentError(f"tracking: no contraction reading ({trk.contraction_source})")
+    logs["tracking"] = trk.write(out / "tcs_e2e_tracking.csv")
+    # the desired contraction each tick played: the table's turns are monotone in the contraction,
+    # so the device's turns target names it (an underrun holds the last row: not the schedule)
+    c_bp, t_bp = tcs.lut_breakpoints(lut)
+    played_m = np.interp(trk.setpoint_turns, t_bp, c_bp)
+    tracking = rms_forward(trk.contraction_mm, played_m * 1e3, played_m)
     result = E2EResult({k: f.rms_m * 1e3 for k, f in ident.fits.items()}, validation, tracking,
                        c_range * 1e3, ident.thresholds.n_coils, float(np.ptp(ident.data.contraction_m)) * 1e3, logs,
-                       int(lut.n_points), "host: device lookup table (shared C tsa_coil_lut_turns) -> turn setpoints")
+                       int(lut.n_points), "device: desired contraction streamed in the TCS contraction space, "
+                       "turns by the uploaded lookup table every tick")
+    if trk.meta["underruns"] == 0:
+        # cross-check: the device's turns target each tick = the host lookup of that row
+        host_turns, _ = tcs.lut_turns(lut, trk.extra["desired_scheduled"].astype(np.float32))
+        played = trk.time_s <= t_grid[-1]
+        result.device_lut_vs_host_turns = float(np.max(np.abs(trk.setpoint_turns[played] - host_turns[played])))
     if device_check and hasattr(session.board, "upload_tcs_lut"):
         say("device TCS contraction space: upload the table, hold five contractions along a forward stroke")
         session.move_to(0.0)
@@ -715,10 +777,13 @@ def e2e_table(r: E2EResult) -> list[tuple[str, str, str]]:
              f"{SEED_IDENTIFICATION_MM[k]:.2f}") for k in (1, 2, 3)]
     rows += [(f"validation RMS, Model {k} [mm]", f"{r.validation_rms_mm[k]:.2f}", f"{SEED_VALIDATION_MM[k]:.2f}")
              for k in (1, 2, 3)]
-    rows.append(("inverse-compensated tracking RMS [mm]", f"{r.tracking_rms_mm:.2f}", f"{SEED_TRACKING_MM:.2f}"))
+    rows.append(("inverse-compensated tracking RMS (device lookup) [mm]", f"{r.tracking_rms_mm:.2f}",
+                 f"{SEED_TRACKING_MM:.2f}"))
     rows.append(("tracking RMS [% of coiling range]", f"{100 * r.tracking_rms_mm / r.tracking_range_mm:.2f}", "1.11"))
     rows.append(("coils by the end of the stroke", str(r.coils), "9"))
     rows.append(("coiling contraction range [mm]", f"{r.coiling_range_mm:.2f}", "73.48"))
+    if r.device_lut_vs_host_turns is not None:
+        rows.append(("device lookup - host lookup, max [turns]", f"{r.device_lut_vs_host_turns:.4f}", "-"))
     if r.device_hold_rms_mm is not None:
         rows.append(("device TCS space, 5 static holds: RMS [mm]", f"{r.device_hold_rms_mm:.2f}", "-"))
     return rows
@@ -739,80 +804,175 @@ def path_trajectory(points: Sequence[float], rate: float, channel: int, space: s
     return Trajectory(t, pts[:, None], (channel,), space, "linear", description or f"path through {pts.size} points")
 
 
+#: finger tracking compensations compared (docs/hysteresis.md, "End to end"): the device's exact
+#: inverse of the expanded (m = 1) and the conventional (m = 0) model, and no hysteresis model
+FINGER_COMPENSATIONS = ("expanded", "conventional", "none")
+
+
+@dataclass
+class FingerTracking:
+    """One inverse-compensated tracking run of the finger."""
+
+    compensation: str           # FINGER_COMPENSATIONS
+    rms_deg: float              # measured angle - desired, RMS (after the 0.5 s start hold)
+    mean_abs_deg: float         # the same, mean absolute
+    unreachable: int            # rows the model could not reach from its state (host cross-check)
+    predicted_vs_host_deg: float | None  # max |device predicted - host operator| (None: no model)
+    streamed: str               # what the stream carried
+    underruns: int = 0          # ticks the ring ran dry (the host fell behind): the row was held
+
+
 @dataclass
 class FingerE2EResult:
     identification_rms_deg: dict[int, float]  # by m (expanded columns): 1 proposed, 0 conventional
     validation_rms_deg: dict[int, float]
-    tracking_rms_deg: float
+    tracking_rms_deg: float   # the expanded model's (device-compensated) run
     tracking_unreachable: int
     levels: int
     logs: dict[str, Path]
+    tracking: dict[str, FingerTracking] = field(default_factory=dict)
 
 
 def finger_e2e(session: TcsSession, out_dir: str | Path, *, levels: int = 15, i_max: float = 26.0,
-               rate_rev_s: float = 2.0, progress: Callable[[str], None] | None = None) -> FingerE2EResult:
+               rate_rev_s: float = 2.0, progress: Callable[[str], None] | None = None,
+               compensations: Sequence[str] = FINGER_COMPENSATIONS, poly_degree: int = 3) -> FingerE2EResult:
     """Ch. 3.5.1 on a board, from the untouched finger: identification on the dissertation's input
     (0 -> 25 -> 0 rev in 2-rev steps, 2 s waits; the ``finger-steps`` preset) at L = 15 with m = 1
     (i_ext -1.86, the proposed operator) and m = 0 (conventional), plane [0, i_max]; validation on
     triangles of falling amplitude (each model continuing from its state after identification);
-    inverse-compensated tracking of four angle triangles of rising amplitude, inputs from the m = 1
-    model's exact inverse (host side, the shared C operator), streamed as turn setpoints."""
+    then inverse-compensated tracking of four angle triangles of rising amplitude, once per
+    compensation: "expanded" / "conventional" upload that model to the device and stream the
+    desired angles in its hysteretic space (the device's exact inverse from its memory state, fed
+    with the measured turns); "none" streams turns from a fixed polynomial angle(turns) fitted
+    to the identification data. Before each run the finger goes to the top of the identified
+    input and back to 0 turns (recorded: the device model's memory sees the same history as the
+    finger), so every run starts from the same state. The host build of the same operator, fed
+    the recorded measured turns, cross-checks the device's predicted output."""
     from tsactl import preisach as pz  # noqa: PLC0415
     from tsactl.trajectory import preset  # noqa: PLC0415
 
+    unknown = [c for c in compensations if c not in FINGER_COMPENSATIONS]
+    if unknown or not compensations:
+        raise ExperimentError(f"compensation(s) {unknown or '(none)'} unknown; allowed: {', '.join(FINGER_COMPENSATIONS)}")
     out = Path(out_dir)
     say = progress or (lambda _msg: None)
     logs: dict[str, Path] = {}
+    board, ch = session.board, session.channel
 
     def record(traj: Trajectory, name: str) -> Recording:
         say(f"finger {name}: {traj.description}")
         rec = session.run(traj, name)
         if not np.isfinite(rec.contraction_mm).all():
-            raise ExperimentError(f"finger {name}: no angle reading ({rec.contraction_source})")
+            bad = int(np.count_nonzero(~np.isfinite(rec.contraction_mm)))
+            raise ExperimentError(f"finger {name}: no angle reading in {bad} of {rec.contraction_mm.size} rows "
+                                  f"({rec.contraction_source})")
         logs[name] = rec.write(out / f"finger_e2e_{name}.csv")
         return rec
 
     def inputs(rec: Recording) -> FloatArray:
         return np.clip(rec.turns, 0.0, i_max)  # the finger is against its stops outside [0, i_max]
 
-    ident = record(preset("finger-steps", channels=(session.channel,)), "identification")
+    ident = record(preset("finger-steps", channels=(ch,)), "identification")
     x1, y1 = inputs(ident), ident.contraction_mm
-    ops = {m: pz.PreisachOperator(pz.identify(x1, y1, levels, m, i_min=0.0, i_max=i_max)) for m in (1, 0)}
+    models = {m: pz.identify(x1, y1, levels, m, i_min=0.0, i_max=i_max) for m in (1, 0)}
+    ops = {m: pz.PreisachOperator(model) for m, model in models.items()}
     id_rms = {m: pz.rms_error(op.simulate(x1), y1) for m, op in ops.items()}
 
     here = float(ident.turns[-1])
-    val = record(path_trajectory([here, 24, 4, 20, 8, 16, 10], rate_rev_s, session.channel,
+    val = record(path_trajectory([here, 24, 4, 20, 8, 16, 10], rate_rev_s, ch,
                                  description="validation: triangles of falling amplitude"), "validation")
     x2, y2 = inputs(val), val.contraction_mm
     val_rms = {m: pz.rms_error(op.simulate(x2), y2) for m, op in ops.items()}
 
+    # The desired angles: from the expanded model's output at 0 turns after the conditioning
+    # stroke (every run starts there), four triangles of rising amplitude, 5 deg/s.
+    x_top = float(min(np.max(x1), i_max))
     op = ops[1]
-    y_now = float(op.output)
+    op.step(x_top)
+    y_start = op.step(0.0) + 0.3  # just above the floor at 0 turns: reachable by every run
     top = float(np.max(y1))
-    period = session.board.tick_period_s
-    peaks = [y_now + f * (top - 1.0 - y_now) for f in (0.4, 0.6, 0.8, 1.0)]
+    period = board.tick_period_s
+    peaks = [y_start + f * (top - 1.0 - y_start) for f in (0.4, 0.6, 0.8, 1.0)]
     pts = np.empty(2 * len(peaks) + 1)
-    pts[0::2] = y_now
+    pts[0::2] = y_start
     pts[1::2] = peaks
     rate_deg_s = 5.0
-    knots = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(pts)) / rate_deg_s)])
+    knots = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(pts)) / rate_deg_s)]) + 0.5  # 0.5 s start hold
     t_grid = np.arange(0.0, knots[-1] + period / 2, period)
-    desired = np.interp(t_grid, knots, pts)
-    tr = op.track(desired)
-    cmd = np.clip(tr["inputs"], 0.0, i_max)
-    traj = Trajectory(np.concatenate([[0.0], t_grid + 0.5]), np.concatenate([[cmd[0]], cmd])[:, None],
-                      (session.channel,), "motor_rev", "linear", "tracking: 4 angle triangles of rising amplitude")
-    trk = record(traj, "tracking")
-    want = np.interp(trk.time_s - 0.5, t_grid, desired)
-    sel = trk.time_s >= 0.5
-    trk_rms = pz.rms_error(trk.contraction_mm[sel], want[sel])
+    desired = np.interp(t_grid, np.concatenate([[0.0], knots]), np.concatenate([[y_start], pts]))
+    # "none": a fixed map fitted to the identification (least squares), inverted on a dense grid
+    poly = np.polynomial.Polynomial.fit(x1, y1, poly_degree)
+    grid = np.linspace(0.0, i_max, 4001)
+    along = np.maximum.accumulate(poly(grid))  # monotone: the inverse is a function
+
+    space = int(session.channel_params.get("setpoint_space", SETPOINT_SPACES["turns"]))
+    tracking: dict[str, FingerTracking] = {}
+    for comp in compensations:
+        model = models[1] if comp == "expanded" else models[0] if comp == "conventional" else None
+        if model is not None:
+            say(f"finger tracking ({comp}): upload the m = {model.expanded_columns} model to the device")
+            board.upload_preisach(model, ch)  # a fresh memory state, fed with the measured turns from here on
+        here = session.measured_turns()
+        cond = record(path_trajectory([here, x_top, 0.0], rate_rev_s, ch,
+                                      description=f"conditioning before {comp}: to {x_top:.2f} turns and back to 0"),
+                      f"conditioning_{comp}")
+        if model is not None:
+            traj = Trajectory(t_grid, desired[:, None], (ch,), "hysteretic", "linear",
+                              f"tracking ({comp} model on the device): 4 angle triangles of rising amplitude")
+            board.set_params("channel", {"setpoint_space": MODEL_SPACES["hysteretic"]}, channel=ch)
+            try:
+                trk = record(traj, f"tracking_{comp}")
+            finally:
+                board.set_params("channel", {"setpoint_space": space}, channel=ch)
+                board.hold({ch: session.measured_turns()})
+            # cross-check: the host operator fed the measured turns the device fed its model since the upload
+            host = pz.PreisachOperator(model)
+            host.simulate(inputs(cond))
+            host_pred = host.simulate(inputs(trk))
+            pred = trk.extra["predicted"]
+            ok = np.isfinite(pred)
+            cross = float(np.max(np.abs(pred[ok] - host_pred[ok]))) if ok.any() else float("nan")
+            # the desired value each tick played (an underrun holds the last one): the device's own
+            played = trk.extra["device_desired"]
+            check = pz.PreisachOperator(model)  # reachability of each row from the state the device had
+            check.simulate(inputs(cond))
+            unreachable = 0
+            for x, d in zip(inputs(trk), played):  # each tick: the state fed, then the inverse
+                check.step(float(x))
+                unreachable += 0 if not np.isfinite(d) or check.inverse(float(d))[1] else 1
+            streamed = f"desired angle (deg), hysteretic space; device exact inverse of the m = {model.expanded_columns} model"
+        else:
+            cmd = np.interp(desired, along, grid)
+            traj = Trajectory(t_grid, cmd[:, None], (ch,), "motor_rev", "linear",
+                              f"tracking (no hysteresis model: degree-{poly_degree} polynomial map): 4 angle triangles")
+            trk = record(traj, f"tracking_{comp}")
+            played = np.interp(trk.setpoint_turns, grid, along)  # the map is monotone: the row each tick played
+            cross, unreachable = None, 0
+            streamed = f"turns from a degree-{poly_degree} polynomial angle(turns) fit (host)"
+        # error against the desired value the device played at each tick (not the schedule: a
+        # host that falls behind underruns the ring, and the device then plays later rows later)
+        sel = (trk.time_s >= 0.5) & np.isfinite(played)
+        err = trk.contraction_mm[sel] - played[sel]
+        tracking[comp] = FingerTracking(comp, float(np.sqrt(np.mean(err**2))), float(np.mean(np.abs(err))),
+                                        unreachable, cross, streamed, int(trk.meta["underruns"]))
     session.move_to(0.0)
-    return FingerE2EResult(id_rms, val_rms, trk_rms, int(np.count_nonzero(~tr["reachable"])), levels, logs)
+    main = tracking.get("expanded", next(iter(tracking.values())))
+    return FingerE2EResult(id_rms, val_rms, main.rms_deg, main.unreachable, levels, logs, tracking)
 
 
 def finger_e2e_table(r: FingerE2EResult) -> list[tuple[str, str, str]]:
     rows = [(f"identification RMS, {'proposed (m = 1)' if m else 'conventional (m = 0)'} [deg]",
              f"{r.identification_rms_deg[m]:.2f}", f"{SEED_FINGER_IDENTIFICATION_DEG[m]:.2f}") for m in (1, 0)]
     rows += [(f"validation RMS, {'m = 1' if m else 'm = 0'} [deg]", f"{r.validation_rms_deg[m]:.2f}", "-") for m in (1, 0)]
-    rows.append(("inverse-compensated tracking RMS [deg]", f"{r.tracking_rms_deg:.2f}", "-"))
+    seed = {"expanded": SEED_FINGER_IDENTIFICATION_DEG[1], "conventional": SEED_FINGER_IDENTIFICATION_DEG[0]}
+    for comp, t in r.tracking.items():
+        label = {"expanded": "device inverse, m = 1", "conventional": "device inverse, m = 0",
+                 "none": "no hysteresis model"}[comp]
+        # the dissertation reports modelling (identification) errors, not tracking: shown beside them
+        rows.append((f"tracking RMS, {label} [deg]", f"{t.rms_deg:.2f}",
+                     f"({seed[comp]:.2f} model)" if comp in seed else "-"))
+        rows.append((f"tracking mean |error|, {label} [deg]", f"{t.mean_abs_deg:.2f}", "-"))
+        if t.predicted_vs_host_deg is not None:
+            rows.append((f"device predicted - host operator, max, m = {1 if comp == 'expanded' else 0} [deg]",
+                         f"{t.predicted_vs_host_deg:.3f}", "-"))
     return rows
