@@ -252,6 +252,66 @@ def _model_figures(elf: Path) -> list[dict]:
     return out
 
 
+def _model_stream_figures(elf: Path) -> list[dict]:
+    """Tick cycles while streaming desired values in both model spaces at once (the finger,
+    channel 0, in the hysteretic space: a Preisach L = 15 inverse on every new row, the state fed
+    every tick; the TCS, channel 3, in the contraction space: a lookup every tick) plus a turns
+    channel, telemetry every tick, at the tick periods the experiments use (16 ms on the
+    simulated board, the 8 ms default)."""
+    import numpy as np
+
+    from tsactl import tcs
+    from tsactl._tsa_c import ffi, lib
+    from tsactl.board import Board
+    from tsactl.preisach import PreisachOperator
+    from tsactl.trajectory import Trajectory
+
+    m = ffi.new("tsa_coil_model_t *")
+    lib.tsa_coil_model3_init(m, 9, 32.0, 38.7, 0.0107, math.radians(13.5))
+    twist = ffi.new("tsa_kin_params_t *")
+    twist.L0_m, twist.r0_m, twist.variable_radius = 0.21, 6.4e-4, 0
+    stroke = ffi.new("tsa_coil_stroke_t *")
+    lib.tsa_coil_stroke_init(stroke, twist, m)
+    lut = tcs.build_lut(stroke, 96, 0.0)
+    c_lo, c_hi = float(lut.contraction_m[0]), float(lut.contraction_m[lut.n_points - 1])
+    out: list[dict] = []
+    for tick_us in (16000, 8000):
+        with SimulatedBoard(elf=elf, channel_plants={0: "finger", 3: "tcs"}) as board:
+            with Board.connect(board.url, reply_timeout_s=5.0) as dev:
+                dev.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 1, "tick_period_us": tick_us})
+                dev.set_telemetry(1)
+                dev.set_params("channel", {"setpoint_space": p.SETPOINT_SPACES["hysteretic"], "kp_v_per_rev": 8.0,
+                                           "limit_min_rev": -0.5, "limit_max_rev": 26.5, "stall_time_ms": 0}, channel=1)
+                dev.set_params("channel", {"setpoint_space": p.SETPOINT_SPACES["tcs_contraction"],
+                                           "kp_v_per_rev": 3.0, "limit_min_rev": -1.0, "limit_max_rev": 40.0,
+                                           "stall_time_ms": 0}, channel=4)
+                dev.upload_preisach(_bench_preisach_model(), 1)
+                dev.upload_tcs_lut(lut, 4)
+                period = tick_us * 1e-6
+                t = np.arange(0.0, 6.0, period)
+                host = PreisachOperator(_bench_preisach_model())
+                lo, hi = host.output, host.step(26.0)
+                # a new desired value every tick, inside the output range from the untouched state
+                angle = lo + (hi - lo) * (0.5 + 0.4 * np.sin(2 * np.pi * 0.4 * t))
+                rows = np.column_stack([angle, np.linspace(0.0, 3.0, t.size),
+                                        np.linspace(c_lo + 1e-4, c_lo + 0.3 * (c_hi - c_lo), t.size)])
+                dev.diag()  # a fresh window
+                res = dev.stream(Trajectory(t, rows, (1, 2, 4), "mixed", "hold"), pipeline=2, wall_timeout_s=120.0)
+                d = dev.diag()
+        mean = d["tick_cycles_sum"] / max(1, d["tick_count"])
+        tag = f"{tick_us // 1000}ms"
+        out += [
+            {"name": f"fw_tick_cycles_mean_model_streams_{tag}", "value": mean, "unit": "cycles"},
+            {"name": f"fw_tick_cycles_max_model_streams_{tag}", "value": d["tick_cycles_max"], "unit": "cycles"},
+            # the period from the tick (DIAG's uint16 tick_period_cycles cannot hold 16 ms = 256k cycles)
+            {"name": f"fw_tick_load_max_model_streams_{tag}", "value": 100.0 * d["tick_cycles_max"] / (tick_us * 16.0),
+             "unit": "%"},
+            {"name": f"fw_tick_overruns_model_streams_{tag}", "value": d["tick_overruns"], "unit": "ticks"},
+            {"name": f"fw_stream_underruns_model_streams_{tag}", "value": res.underruns, "unit": "ticks"},
+        ]
+    return out
+
+
 def run() -> list[dict]:
     elf = project_root() / "build" / "firmware" / "tsa_firmware.elf"
     flash, ram = _sizes(elf)
@@ -263,5 +323,6 @@ def run() -> list[dict]:
     ]
     out += _tick_figures(elf)
     out += _model_figures(elf)
+    out += _model_stream_figures(elf)
     out += _edge_sweep(elf)
     return out
