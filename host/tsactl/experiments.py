@@ -737,8 +737,8 @@ def tcs_e2e(session: TcsSession, out_dir: str | Path, *, low_turns: float = 32.0
 def device_holds(session: TcsSession, lut: Any, contractions_m: Sequence[float], hold_ticks: int = 100) -> list[float]:
     """Upload ``lut`` to the channel, switch it to the TCS contraction space, hold each contraction
     for ``hold_ticks`` device ticks and read the sensor (mm from the session's reference); the
-    channel goes back to turns. Model spaces take SET_SETPOINT only (no streaming: docs/protocol.md),
-    so this checks the device's lookup statically."""
+    channel goes back to turns. The static counterpart of the streamed tracking (the same space
+    held with SET_SETPOINT): the lookup's accuracy without the position loop's lag."""
     from tsactl import protocol as p  # noqa: PLC0415
 
     board, ch = session.board, session.channel
