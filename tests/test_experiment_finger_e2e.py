@@ -28,6 +28,24 @@ def test_telemetry_takes_have_every_field_also_when_empty() -> None:
     assert all(v.shape[0] == 0 for v in empty.values())
 
 
+def test_played_rows_follows_the_ring_through_underruns() -> None:
+    """The row each tick played, recovered from the device's turns targets: a ring that plays
+    the rows in order and holds the last one through underruns (simulated here), targets
+    rounded to encoder counts."""
+    rng = np.random.default_rng(5)
+    rows = np.concatenate([np.full(30, 1.2), np.linspace(1.2, 9.0, 200), np.linspace(9.0, 3.0, 150)])
+    played, j = [], 0
+    while j < rows.size:
+        played.append(j)
+        if rng.random() > 0.1:  # else an underrun: the row is held another tick
+            j += 1
+    played = np.array(played)
+    targets = np.rint(rows[played] * 2500) / 2500
+    got = ex.played_rows(targets, rows)
+    assert np.array_equal(rows[got], rows[played])  # the same value each tick (ties: a constant stretch)
+    assert np.array_equal(got[played >= 30], played[played >= 30])
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     if not ELF.is_file():

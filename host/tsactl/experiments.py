@@ -584,7 +584,7 @@ def rms_forward(measured: FloatArray, desired: FloatArray, reference: FloatArray
     return rms_error(measured[sel], desired[sel])
 
 
-__all__ = ["AMPLITUDE_MODES", "decode_field", "finger_sensor_field", "FINGER_COMPENSATIONS", "FingerE2EResult", "FingerTracking", "finger_e2e", "finger_e2e_table", "path_trajectory", "E2EResult", "e2e_table", "tcs_e2e", "ExperimentError", "FullTelemetryBuffer", "LOG_COLUMNS", "MODEL_SPACES", "MinLoadResult", "MinLoadTrial",
+__all__ = ["AMPLITUDE_MODES", "decode_field", "finger_sensor_field", "FINGER_COMPENSATIONS", "FINGER_HOST_COMPENSATION", "FingerE2EResult", "played_rows", "FingerTracking", "finger_e2e", "finger_e2e_table", "path_trajectory", "E2EResult", "e2e_table", "tcs_e2e", "ExperimentError", "FullTelemetryBuffer", "LOG_COLUMNS", "MODEL_SPACES", "MinLoadResult", "MinLoadTrial",
            "Recording", "TCS_CHANNEL", "TcsSession", "TrainState", "min_load", "ramp_trajectory", "rms_forward",
            "sensor_fields", "step_levels", "steps_trajectory", "train", "triangle_peaks", "triangle_trajectory",
            "TrajectoryError"]
@@ -807,6 +807,23 @@ def path_trajectory(points: Sequence[float], rate: float, channel: int, space: s
 #: finger tracking compensations compared (docs/hysteresis.md, "End to end"): the device's exact
 #: inverse of the expanded (m = 1) and the conventional (m = 0) model, and no hysteresis model
 FINGER_COMPENSATIONS = ("expanded", "conventional", "none")
+#: also available (not run by default): the expanded model's exact inverse computed on the host
+#: (the shared C operator fed the conditioning's measured turns), streamed as turns
+FINGER_HOST_COMPENSATION = "expanded_host"
+
+
+def played_rows(setpoint_turns: FloatArray, rows_turns: FloatArray) -> NDArray[np.int64]:
+    """Index of the streamed row each tick played, from the device's turns target: the ring
+    plays the rows in order, one per tick, or holds the last through an underrun (never skips),
+    so each tick is the next row unless the target is nearer the current one (equal: the next,
+    so a constant stretch advances at the tick rate)."""
+    out = np.empty(setpoint_turns.size, dtype=np.int64)
+    j, last = 0, rows_turns.size - 1
+    for i, sp in enumerate(setpoint_turns):
+        if i > 0 and j < last and abs(rows_turns[j + 1] - sp) <= abs(rows_turns[j] - sp):
+            j += 1
+        out[i] = j
+    return out
 
 
 @dataclass
@@ -851,7 +868,7 @@ def finger_e2e(session: TcsSession, out_dir: str | Path, *, levels: int = 15, i_
     from tsactl import preisach as pz  # noqa: PLC0415
     from tsactl.trajectory import preset  # noqa: PLC0415
 
-    unknown = [c for c in compensations if c not in FINGER_COMPENSATIONS]
+    unknown = [c for c in compensations if c not in FINGER_COMPENSATIONS + (FINGER_HOST_COMPENSATION,)]
     if unknown or not compensations:
         raise ExperimentError(f"compensation(s) {unknown or '(none)'} unknown; allowed: {', '.join(FINGER_COMPENSATIONS)}")
     out = Path(out_dir)
@@ -909,6 +926,8 @@ def finger_e2e(session: TcsSession, out_dir: str | Path, *, levels: int = 15, i_
     tracking: dict[str, FingerTracking] = {}
     for comp in compensations:
         model = models[1] if comp == "expanded" else models[0] if comp == "conventional" else None
+        if comp == FINGER_HOST_COMPENSATION:
+            board.upload_preisach(models[1], ch)  # the device's memory follows along: predicted output logged
         if model is not None:
             say(f"finger tracking ({comp}): upload the m = {model.expanded_columns} model to the device")
             board.upload_preisach(model, ch)  # a fresh memory state, fed with the measured turns from here on
@@ -941,6 +960,17 @@ def finger_e2e(session: TcsSession, out_dir: str | Path, *, levels: int = 15, i_
                 check.step(float(x))
                 unreachable += 0 if not np.isfinite(d) or check.inverse(float(d))[1] else 1
             streamed = f"desired angle (deg), hysteretic space; device exact inverse of the m = {model.expanded_columns} model"
+        elif comp == FINGER_HOST_COMPENSATION:
+            host = pz.PreisachOperator(models[1])
+            host.simulate(inputs(cond))
+            tr = host.track(desired)
+            cmd = np.clip(tr["inputs"], 0.0, i_max)
+            traj = Trajectory(t_grid, cmd[:, None], (ch,), "motor_rev", "linear",
+                              "tracking (expanded model, inverse on the host): 4 angle triangles")
+            trk = record(traj, f"tracking_{comp}")
+            played = desired[played_rows(trk.setpoint_turns, cmd)]
+            cross, unreachable = None, int(np.count_nonzero(~tr["reachable"]))
+            streamed = "turns from the host's exact inverse of the m = 1 model (shared C), ideal inputs"
         else:
             cmd = np.interp(desired, along, grid)
             traj = Trajectory(t_grid, cmd[:, None], (ch,), "motor_rev", "linear",
@@ -967,7 +997,7 @@ def finger_e2e_table(r: FingerE2EResult) -> list[tuple[str, str, str]]:
     seed = {"expanded": SEED_FINGER_IDENTIFICATION_DEG[1], "conventional": SEED_FINGER_IDENTIFICATION_DEG[0]}
     for comp, t in r.tracking.items():
         label = {"expanded": "device inverse, m = 1", "conventional": "device inverse, m = 0",
-                 "none": "no hysteresis model"}[comp]
+                 "none": "no hysteresis model", FINGER_HOST_COMPENSATION: "host inverse, m = 1"}[comp]
         # the dissertation reports modelling (identification) errors, not tracking: shown beside them
         rows.append((f"tracking RMS, {label} [deg]", f"{t.rms_deg:.2f}",
                      f"({seed[comp]:.2f} model)" if comp in seed else "-"))
