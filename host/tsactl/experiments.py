@@ -651,7 +651,17 @@ def tcs_e2e(session: TcsSession, out_dir: str | Path, *, low_turns: float = 32.0
         return rec
 
     def stroke(rec: Recording) -> Any:
-        return tcs.StrokeData(rec.time_s, rec.turns, rec.contraction_mm * 1e-3)
+        # The identification reads velocity peaks and needs uniform samples; a telemetry frame
+        # lost on the way (a loaded host: commands re-sent after a stall, their replies taking
+        # the TX room one frame needed) leaves a one-tick hole: filled on the device tick grid.
+        t = rec.time_s
+        period = float(rec.meta.get("tick_period_s") or np.median(np.diff(t)))
+        grid = t[0] + period * np.arange(int(round((t[-1] - t[0]) / period)) + 1)
+        if grid.size != t.size:
+            rec.meta["frames_filled"] = int(grid.size - t.size)
+            say(f"{rec.name}: {grid.size - t.size} telemetry frames missing, filled by interpolation")
+            return tcs.StrokeData(grid, np.interp(grid, t, rec.turns), np.interp(grid, t, rec.contraction_mm) * 1e-3)
+        return tcs.StrokeData(t, rec.turns, rec.contraction_mm * 1e-3)
 
     rec = protocol(ramp_trajectory(low_turns, high_turns, rate_rev_s, hold_s=0.2, channel=session.channel),
                    "identification")
@@ -812,16 +822,22 @@ FINGER_COMPENSATIONS = ("expanded", "conventional", "none")
 FINGER_HOST_COMPENSATION = "expanded_host"
 
 
-def played_rows(setpoint_turns: FloatArray, rows_turns: FloatArray) -> NDArray[np.int64]:
+def played_rows(setpoint_turns: FloatArray, rows_turns: FloatArray, tie_turns: float = 1e-4) -> NDArray[np.int64]:
     """Index of the streamed row each tick played, from the device's turns target: the ring
-    plays the rows in order, one per tick, or holds the last through an underrun (never skips),
-    so each tick is the next row unless the target is nearer the current one (equal: the next,
-    so a constant stretch advances at the tick rate)."""
+    plays the rows in order, one per tick, or holds the last through an underrun (never skips).
+    Each tick takes the next row when its turns are (within ``tie_turns``, below a count) as
+    near the target as any; else the nearer of the current row (an underrun) and the one after
+    the next (a tie taken wrongly before: catching up)."""
     out = np.empty(setpoint_turns.size, dtype=np.int64)
     j, last = 0, rows_turns.size - 1
     for i, sp in enumerate(setpoint_turns):
-        if i > 0 and j < last and abs(rows_turns[j + 1] - sp) <= abs(rows_turns[j] - sp):
-            j += 1
+        if i > 0 and j < last:
+            cand = np.arange(j, min(j + 2, last) + 1)
+            dist = np.abs(rows_turns[cand] - sp)
+            if dist[1] <= dist.min() + tie_turns:
+                j += 1
+            else:
+                j = int(cand[int(np.argmin(dist))])
         out[i] = j
     return out
 
