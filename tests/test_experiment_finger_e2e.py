@@ -93,7 +93,9 @@ def test_device_compensated_tracking_by_model(run):
     assert trk["expanded"].rms_deg < 1.5
     assert trk["expanded"].rms_deg < trk["conventional"].rms_deg < trk["none"].rms_deg
     for comp in ("expanded", "conventional"):
-        assert trk[comp].predicted_vs_host_deg < 0.02, comp  # telemetry hundredths, plus rounding
+        # telemetry hundredths plus rounding; a lost frame can hide a reversal from the host
+        bound = 0.02 if trk[comp].frames_lost == 0 else 0.5
+        assert trk[comp].predicted_vs_host_deg < bound, (comp, trk[comp].frames_lost)
     # the device's desired values (telemetry, hundredths) are the streamed rows, in their order
     cols = np.genfromtxt(result.logs["tracking_expanded"], delimiter=",", names=True)
     dev = cols["device_desired"]

@@ -853,6 +853,9 @@ class FingerTracking:
     predicted_vs_host_deg: float | None  # max |device predicted - host operator| (None: no model)
     streamed: str               # what the stream carried
     underruns: int = 0          # ticks the ring ran dry (the host fell behind): the row was held
+    #: telemetry frames missing in the conditioning + tracking recordings: the host cross-check
+    #: then misses those measured turns (a missed reversal leaves it a slightly different memory)
+    frames_lost: int = 0
 
 
 @dataclass
@@ -999,8 +1002,9 @@ def finger_e2e(session: TcsSession, out_dir: str | Path, *, levels: int = 15, i_
         # host that falls behind underruns the ring, and the device then plays later rows later)
         sel = (trk.time_s >= 0.5) & np.isfinite(played)
         err = trk.contraction_mm[sel] - played[sel]
+        lost = sum(int(np.count_nonzero(np.diff(r.time_s) > 1.5 * period)) for r in (cond, trk))
         tracking[comp] = FingerTracking(comp, float(np.sqrt(np.mean(err**2))), float(np.mean(np.abs(err))),
-                                        unreachable, cross, streamed, int(trk.meta["underruns"]))
+                                        unreachable, cross, streamed, int(trk.meta["underruns"]), lost)
     session.move_to(0.0)
     main = tracking.get("expanded", next(iter(tracking.values())))
     return FingerE2EResult(id_rms, val_rms, main.rms_deg, main.unreachable, levels, logs, tracking)
