@@ -114,7 +114,9 @@ static tsa_status_t commit_preisach(uint8_t channel, uint16_t size, uint8_t *che
     tsa_preisach_output(hyst_table(), &hyst_state, &out);
     // The initial state (every rho and mu relay down) and the top (every relay up at i_max) are
     // the output's extremes over all states (rho, mu share one sign: preisach.h, cases 1 and 2).
-    float top = hyst_table()->bias + hyst_table()->total;
+    float total = 0.0f;  // F(i_max, i_lo): the output at i_max is bias + F
+    tsa_preisach_everett(hyst_table(), hyst_table()->i_max, hyst_table()->i_lo, &total);
+    float top = hyst_table()->bias + total;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         // A new model gives the old desired output a new meaning: the channel holds until told.
