@@ -88,14 +88,12 @@ typedef struct {
 } tsa_preisach_table_t;
 
 typedef struct {
-    float extrema[32];        /* e_1 .. e_count; e_count is the current input */
-    /* Cached per extremum e_j (index j - 1), kept by every update so that the output is O(1)
-     * and the inverse needs no Everett evaluation from scratch (all in counts): */
-    int32_t outputs[32];      /* U_j - bias: output of the prefix e_1 .. e_j, i.e. the output the
-                               * operator gives when a monotone move wipes back to e_j */
-    int32_t corrections[32];  /* T(cell) f (f - 1): the diagonal-cell curvature term of F at e_j */
-    uint16_t fractions[32];   /* position of e_j inside its plane cell, f / 65535 */
-    uint8_t cells[32];        /* plane cell (0-based level) of e_j */
+    /* Scalars and the small arrays first: the AVR loads a field with a displacement of up to 63
+     * bytes in one instruction (further ones need an address computation). */
+    uint8_t count;            /* n >= 1 */
+    uint8_t merges;           /* saturating count of forced merges on stack overflow */
+    uint8_t memo_cell;
+    uint8_t reserved;
     int32_t floor_output;     /* counts after falling from e_1 to i_min (lowest reachable now) */
     float output;             /* the current output bias + outputs[count - 1] * count_value */
     /* Memo of the top entry's F along its fixed partner e_(n-1) inside the top's current cell
@@ -103,10 +101,14 @@ typedef struct {
      * its cell costs one multiply-add; memo_cell 255: none. */
     int32_t memo_base;
     int32_t memo_slope;
-    uint8_t count;            /* n >= 1 */
-    uint8_t merges;           /* saturating count of forced merges on stack overflow */
-    uint8_t memo_cell;
-    uint8_t reserved;
+    /* Cached per extremum e_j (index j - 1), kept by every update so that the output is O(1)
+     * and the inverse needs no Everett evaluation from scratch (all in counts): */
+    uint8_t cells[32];        /* plane cell (0-based level) of e_j */
+    uint16_t fractions[32];   /* position of e_j inside its plane cell, f / 65535 */
+    int32_t outputs[32];      /* U_j - bias: output of the prefix e_1 .. e_j, i.e. the output the
+                               * operator gives when a monotone move wipes back to e_j */
+    int32_t corrections[32];  /* T(cell) f (f - 1): the diagonal-cell curvature term of F at e_j */
+    float extrema[32];        /* e_1 .. e_count; e_count is the current input */
 } tsa_preisach_state_t;
 
 /* A plane position as the integer inverse gives it: cell + fraction / 65535 grid cells above
