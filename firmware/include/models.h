@@ -1,8 +1,9 @@
-// Model setpoint spaces: TSA_SPACE_HYSTERETIC (Preisach model, exact inverse on each new setpoint,
-// memory state fed with the measured turns) and TSA_SPACE_TCS_CONTRACTION (TCS lookup table every
+// Model setpoint spaces: TSA_SPACE_HYSTERETIC (Preisach model, exact inverse on each new setpoint
+// by its integer core, memory state fed with the measured turns) and TSA_SPACE_TCS_CONTRACTION (TCS lookup table every
 // tick), and the chunked model upload (MODEL_CHUNK / MODEL_COMMIT) into one shared staging area.
 // RAM (docs/firmware.md): staging 1176 B (= one tsa_coil_lut_t), Preisach table at L <= 15
-// 644 B, Preisach state 560 B, TCS table 1176 B.
+// 660 B (its 180-byte header and 120 4-byte Everett entries), Preisach state 500 B, TCS table
+// 1176 B (models.cpp static_asserts these figures against sizeof / offsetof).
 //
 // Threads: the upload and set_desired run in the main loop; tick_* run in the control tick. The
 // tick never sees a half-copied model: a commit marks the model "swapping" (the tick holds the

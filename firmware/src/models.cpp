@@ -30,6 +30,10 @@ static_assert(PREISACH_PARAMS_HEADER + 4u * PREISACH_MAX_CELLS <= STAGED_TABLE_O
 static_assert(STAGED_TABLE_OFFSET + PREISACH_TABLE_BYTES <= TSA_MODEL_STAGING_BYTES, "staged table");
 static_assert(TSA_MODEL_PREISACH_MAX_LEVELS <= TSA_PREISACH_MAX_LEVELS, "device L within the operator's");
 static_assert(PREISACH_PARAMS_HEADER == 16, "wire layout of the staged Preisach header");
+// The RAM figures of models.h's header comment.
+static_assert(PREISACH_TABLE_BYTES == 660 && PREISACH_TABLE_HEADER == 180, "models.h: Preisach table 660 B");
+static_assert(sizeof(tsa_preisach_state_t) == 500, "models.h: Preisach state 500 B");
+static_assert(sizeof(tsa_coil_lut_t) == 1176, "models.h: TCS table 1176 B");
 
 enum : uint8_t { MODEL_NONE = 0, MODEL_READY = 1, MODEL_SWAPPING = 2 };
 
@@ -54,6 +58,12 @@ struct Hyst {
     uint32_t feeds;
     float desired, predicted, input_turns;
     float out_lo, out_hi;     // declared range: the lowest and highest output of any memory state
+    // Plane positions to encoder counts in Q8 (i_lo cpr 256, l cpr 256) for the cpr whose float
+    // bits are scale_cpr_bits: integer targets from the inverse's integer core (docs/hysteresis.md).
+    uint32_t scale_cpr_bits;
+    uint8_t scale_valid;      // 0: recompute at the next inverse (new model)
+    uint8_t scale_fits;       // the Q8 values fit tsa_preisach_position_scaled (else float input)
+    int32_t origin_q8, edge_q8;
 };
 struct Tcs {
     volatile uint8_t status;
@@ -124,6 +134,7 @@ static tsa_status_t commit_preisach(uint8_t channel, uint16_t size, uint8_t *che
         hyst.has_desired = 0;
         hyst.new_desired = 0;
         hyst.pending_feed = 1;  // the fresh state takes the measured input at the next tick
+        hyst.scale_valid = 0;   // new i_lo and l: new counts scale
         hyst.fed_valid = 0;
         hyst.feeds = 0;
         hyst.out_lo = out < top ? out : top;
@@ -313,6 +324,58 @@ void tick_feed(bool feed_due, bool telemetry_off, int32_t position_counts, float
     }
 }
 
+static inline uint32_t cpr_bits(float v)
+{
+    uint32_t b;
+    memcpy(&b, &v, sizeof(b));
+    return b;
+}
+
+// The Q8 counts scale of plane positions for this cpr (float arithmetic only when the model or
+// the cpr changed); false when it does not fit the integer conversion.
+static bool hyst_scale(const tsa_preisach_table_t *t, float cpr)
+{
+    uint32_t bits = cpr_bits(cpr);
+    if (!hyst.scale_valid || bits != hyst.scale_cpr_bits) {
+        float origin = t->i_lo * cpr * 256.0f, edge = t->edge * cpr * 256.0f;
+        // tsa_preisach_position_scaled: |origin| <= 2^30, |edge| < 2^25
+        hyst.scale_fits = fabsf(origin) <= 1.0e9f && fabsf(edge) <= 3.3e7f;
+        hyst.origin_q8 = hyst.scale_fits ? lrintf(origin) : 0;
+        hyst.edge_q8 = hyst.scale_fits ? lrintf(edge) : 0;
+        hyst.scale_cpr_bits = bits;
+        hyst.scale_valid = 1;
+    }
+    return hyst.scale_fits;
+}
+
+// The exact inverse in the tick: the desired output to the table's counts (float, once per new
+// value), the integer core (tsa_preisach_inverse_counts: no float arithmetic), and the resulting
+// plane position to encoder counts by integers (Q8, rounded); the float input only when the
+// counts scale does not fit the integer conversion.
+static tsa_status_t hyst_inverse_counts(float cpr, int32_t *counts)
+{
+    const tsa_preisach_table_t *t = hyst_table();
+    int32_t desired = 0;
+    tsa_status_t st = tsa_preisach_counts_of(t, hyst.desired, &desired);
+    if (st != TSA_OK) {
+        return st;
+    }
+    tsa_preisach_position_t pos;
+    st = tsa_preisach_inverse_counts(t, &hyst_state, desired, &pos);
+    if (st != TSA_OK && st != TSA_ERR_UNREACHABLE) {
+        return st;
+    }
+    int32_t q8 = 0;
+    if (hyst_scale(t, cpr) && tsa_preisach_position_scaled(&pos, hyst.origin_q8, hyst.edge_q8, &q8) == TSA_OK) {
+        *counts = (q8 >= 0) ? (q8 + 128) / 256 : -((-q8 + 128) / 256);  // to nearest, halves away from 0
+    } else {
+        float input = 0.0f;
+        tsa_preisach_input_of(t, &pos, &input);
+        *counts = lrintf(input * cpr);
+    }
+    return st;
+}
+
 bool tick_target(uint8_t c, float cpr, int32_t *target, uint8_t *faults)
 {
     if (c == hyst.channel && space[c] == TSA_SPACE_HYSTERETIC) {
@@ -321,10 +384,10 @@ bool tick_target(uint8_t c, float cpr, int32_t *target, uint8_t *faults)
         }
         if (hyst.status == MODEL_READY && hyst.new_desired) {
             hyst.new_desired = 0;
-            float input = 0.0f;
-            tsa_status_t st = tsa_preisach_inverse(hyst_table(), &hyst_state, hyst.desired, &input);
+            int32_t counts = 0;
+            tsa_status_t st = hyst_inverse_counts(cpr, &counts);
             if (st == TSA_OK || st == TSA_ERR_UNREACHABLE) {
-                hyst.target_counts = lrintf(input * cpr);  // clamped to [i_min, i_max] when unreachable
+                hyst.target_counts = counts;  // i_min or i_max when unreachable
             }
             if (st != TSA_OK) {
                 *faults |= TSA_FAULT_MODEL;
