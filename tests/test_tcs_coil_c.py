@@ -573,6 +573,11 @@ def test_fixed_init_rejects_what_it_cannot_hold():
     assert fixed_for(_hand_table([0.0, 0.5, 1.0], [0.0, 1.0, 40000.0]))[0] == lib.TSA_ERR_RANGE
     st, fixed = fixed_for(_hand_table([0.0, 0.5, 1.0], [0.0, 1.0, 2.0]))
     assert st == lib.TSA_OK and fixed.n_points == 3
+    # a refused table leaves the previous fixed table as it was (the firmware keeps its model)
+    before = bytes(ffi.buffer(fixed))
+    steep = _hand_table([0.0, 1e-5, 1.0], [0.0, 100.0, 101.0])
+    assert lib.tsa_coil_lut_fixed_init(fixed, steep) == lib.TSA_ERR_RANGE
+    assert bytes(ffi.buffer(fixed)) == before
     lut = _hand_table([0.0, 0.5, 1.0], [0.0, 1.0, 2.0])
     lut.n_points = 0
     assert fixed_for(lut)[0] == lib.TSA_ERR_SIZE  # the float table's own check

@@ -959,6 +959,84 @@ static inline uint32_t coil_mulhi(uint32_t u, uint16_t f)
 #endif
 }
 
+/* Breakpoint k of a checked float table in the fixed form: units above C_first (the last one
+ * exactly 2^24) and turns in 1/65536 turn; TSA_ERR_RANGE when the turns do not fit. */
+static tsa_status_t coil_fixed_breakpoint(const tsa_coil_lut_t *lut, uint8_t k, float unit, uint32_t *units,
+                                          int32_t *turns_q16)
+{
+    float c, t;
+    (void)tsa_coil_lut_breakpoint(lut, k, &c, &t);
+    if (!(fabsf(t) <= FIXED_TURNS_LIMIT)) {
+        return TSA_ERR_RANGE;
+    }
+    double u = floor((double)(c - lut->contraction_m[0]) / (double)unit + 0.5);
+    *units = k + 1u == lut->n_points ? (uint32_t)TSA_COIL_FIXED_UNITS_FULL : (uint32_t)(u < 0.0 ? 0.0 : u);
+    *turns_q16 = (int32_t)floor((double)t * TSA_COIL_FIXED_TURNS_ONE + 0.5);
+    return TSA_OK;
+}
+
+/* One pass over the segments: validates, and fills *fixed when write is set (the first pass
+ * validates only, so that a refused table leaves *fixed as it was). */
+static tsa_status_t coil_fixed_pass(tsa_coil_lut_fixed_t *fixed, const tsa_coil_lut_t *lut, float unit, int write)
+{
+    uint8_t n = lut->n_points;
+    uint32_t u0, u1;
+    int32_t t0, t1;
+    double bound = 0.0;
+    tsa_status_t st = coil_fixed_breakpoint(lut, 0, unit, &u0, &t0);
+    if (st != TSA_OK) {
+        return st;
+    }
+    if (write) {
+        memset(fixed, 0, sizeof *fixed);
+        fixed->contraction[0] = u0;
+        fixed->turns_q16[0] = t0;
+    }
+    for (uint8_t k = 0; k + 1u < n; ++k, u0 = u1, t0 = t1) {
+        st = coil_fixed_breakpoint(lut, (uint8_t)(k + 1u), unit, &u1, &t1);
+        if (st != TSA_OK) {
+            return st;
+        }
+        if (u1 <= u0) {
+            return TSA_ERR_FORMAT; /* two breakpoints on one unit */
+        }
+        uint32_t width = u1 - u0;
+        uint8_t shift = 0;
+        while ((width >> shift) > 0xFFFFu) {
+            ++shift;
+        }
+        int32_t rise = t1 - t0;
+        double slope = (double)rise * 65536.0 / (double)(width >> shift);
+        if (rise < 0 || !(slope < (double)FIXED_SLOPE_LIMIT)) {
+            return TSA_ERR_RANGE;
+        }
+        /* This segment's part of the bound, in 1/65536 turn: the unit rounding of the request
+         * (half a unit) and the dropped low bits (< 2^shift units) at the chord's slope, the
+         * slope's rounding over the width (half a step per 2^16) and the product's rounding. */
+        double per_unit = (double)rise / (double)width;
+        double e = per_unit * (0.5 + (double)((1u << shift) - 1u)) + 0.5 * (double)(width >> shift) / 65536.0 + 0.5;
+        if (e > bound) {
+            bound = e;
+        }
+        if (write) {
+            fixed->contraction[k + 1] = u1;
+            fixed->turns_q16[k + 1] = t1;
+            fixed->slope[k] = (int32_t)floor(slope + 0.5);
+            fixed->shift[k] = shift;
+        }
+    }
+    if (write) {
+        /* + the rounding of the breakpoint turns to 1/65536 (half a step at each end) */
+        fixed->quantisation_turns = (float)((bound + 1.0) / TSA_COIL_FIXED_TURNS_ONE);
+        fixed->contraction_first_m = lut->contraction_m[0];
+        fixed->contraction_unit_m = unit;
+        fixed->units_per_m =
+            (float)((double)TSA_COIL_FIXED_UNITS_FULL / ((double)lut->contraction_m[n - 1] - (double)lut->contraction_m[0]));
+        fixed->n_points = n;
+    }
+    return TSA_OK;
+}
+
 tsa_status_t tsa_coil_lut_fixed_init(tsa_coil_lut_fixed_t *fixed, const tsa_coil_lut_t *lut)
 {
     if (fixed == NULL || lut == NULL) {
@@ -968,57 +1046,12 @@ tsa_status_t tsa_coil_lut_fixed_init(tsa_coil_lut_fixed_t *fixed, const tsa_coil
     if (st != TSA_OK) {
         return st;
     }
-    uint8_t n = lut->n_points;
-    memset(fixed, 0, sizeof *fixed);
-    float c0 = lut->contraction_m[0];
-    float unit = (lut->contraction_m[n - 1] - c0) / (float)TSA_COIL_FIXED_UNITS_FULL;
+    float unit = (lut->contraction_m[lut->n_points - 1] - lut->contraction_m[0]) / (float)TSA_COIL_FIXED_UNITS_FULL;
     if (!(unit > 0.0f)) {
         return TSA_ERR_FORMAT;
     }
-    double bound = 0.0;
-    for (uint8_t k = 0; k < n; ++k) {
-        float c, t;
-        (void)tsa_coil_lut_breakpoint(lut, k, &c, &t);
-        if (!(fabsf(t) <= FIXED_TURNS_LIMIT)) {
-            return TSA_ERR_RANGE;
-        }
-        double u = floor((double)(c - c0) / (double)unit + 0.5);
-        fixed->contraction[k] = k + 1u == n ? (uint32_t)TSA_COIL_FIXED_UNITS_FULL
-                                            : (uint32_t)(u < 0.0 ? 0.0 : u);
-        fixed->turns_q16[k] = (int32_t)floor((double)t * TSA_COIL_FIXED_TURNS_ONE + 0.5);
-        if (k > 0 && fixed->contraction[k] <= fixed->contraction[k - 1]) {
-            return TSA_ERR_FORMAT; /* two breakpoints on one unit */
-        }
-    }
-    for (uint8_t k = 0; k + 1u < n; ++k) {
-        uint32_t width = fixed->contraction[k + 1] - fixed->contraction[k];
-        uint8_t shift = 0;
-        while ((width >> shift) > 0xFFFFu) {
-            ++shift;
-        }
-        int32_t rise = fixed->turns_q16[k + 1] - fixed->turns_q16[k];
-        double slope = (double)rise * 65536.0 / (double)(width >> shift);
-        if (rise < 0 || !(slope < (double)FIXED_SLOPE_LIMIT)) {
-            return TSA_ERR_RANGE;
-        }
-        fixed->slope[k] = (int32_t)floor(slope + 0.5);
-        fixed->shift[k] = shift;
-        /* This segment's part of the bound, in 1/65536 turn: the unit rounding of the request
-         * (half a unit) and the dropped low bits (< 2^shift units) at the chord's slope, the
-         * slope's rounding over the width (half a step per 2^16) and the product's rounding. */
-        double per_unit = (double)rise / (double)width;
-        double e = per_unit * (0.5 + (double)((1u << shift) - 1u)) + 0.5 * (double)(width >> shift) / 65536.0 + 0.5;
-        if (e > bound) {
-            bound = e;
-        }
-    }
-    /* + the rounding of the breakpoint turns to 1/65536 (half a step at each end of a segment) */
-    fixed->quantisation_turns = (float)((bound + 1.0) / TSA_COIL_FIXED_TURNS_ONE);
-    fixed->contraction_first_m = c0;
-    fixed->contraction_unit_m = unit;
-    fixed->units_per_m = (float)((double)TSA_COIL_FIXED_UNITS_FULL / ((double)lut->contraction_m[n - 1] - (double)c0));
-    fixed->n_points = n;
-    return TSA_OK;
+    st = coil_fixed_pass(fixed, lut, unit, 0);
+    return st == TSA_OK ? coil_fixed_pass(fixed, lut, unit, 1) : st;
 }
 
 tsa_status_t tsa_coil_lut_fixed_units(const tsa_coil_lut_fixed_t *fixed, float contraction_m, uint32_t *units)

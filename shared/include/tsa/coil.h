@@ -167,7 +167,8 @@ typedef struct {
 } tsa_coil_lut_fixed_t;
 
 /* From a valid float table (tsa_coil_lut_check): TSA_ERR_FORMAT when two breakpoints fall on
- * one unit, TSA_ERR_RANGE when a turn value (|turns| < 32767) or a segment's slope does not fit. */
+ * one unit, TSA_ERR_RANGE when a turn value (|turns| < 32767) or a segment's slope does not fit.
+ * Validates before it writes: on any error *fixed is unchanged. */
 tsa_status_t tsa_coil_lut_fixed_init(tsa_coil_lut_fixed_t *fixed, const tsa_coil_lut_t *lut);
 /* A contraction in the fixed table's units (rounded; the setpoint side, once per value):
  * TSA_ERR_NAN for NaN/inf, TSA_ERR_RANGE outside [C_first, C_last] as tsa_coil_lut_turns. */
