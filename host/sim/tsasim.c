@@ -48,7 +48,15 @@ typedef struct {
     const char *elf_path, *eeprom_path, *vcd_path, *truth_path, *truth_csv_path, *url_file;
     const char *mcu;
     uint32_t freq;
-    int port, want_pty, realtime;
+    int port, want_pty;
+    /* speed cap: at most this many simulated seconds per wall second (0: as fast as possible),
+     * measured from (cap_wall0, cap_sim0), the moment the cap was set */
+    double speed_cap, cap_wall0, cap_sim0;
+    /* host pacing: with a host connected, simulated time runs at most host_lead_s past the last
+     * bytes it sent (0: off); the pauses are counted (paused_wall_s) */
+    double host_lead_s, paused_wall_s;
+    unsigned long long pauses;
+    int in_pause;
     double step_us, truth_rate_hz, supply_V;
     char *sets[MAX_SETS];
     int n_sets;
@@ -345,22 +353,24 @@ static void do_reset(void) {
 static void cmd_stats(long id) {
     uart_bridge_t *u = &S.uart;
     double wall = wall_now() - S.wall_start;
-    ctl_printf("{\"id\":%ld,\"ok\":true,\"sim_s\":%.9f,\"wall_s\":%.6f,\"speed_ratio\":%.6g,"
+    ctl_printf("{\"id\":%ld,\"ok\":true,\"sim_s\":%.9f,\"wall_s\":%.6f,\"speed_ratio\":%.6g,\"speed_cap\":%.6g,\"host_lead_s\":%.6g,\"host_pauses\":%llu,\"host_paused_wall_s\":%.6f,"
                "\"cpu_state\":\"%s\",\"pc\":%u,\"resets\":%u,\"watchdog_resets\":%u,\"crashes\":%u,"
                "\"plant_steps\":%llu,\"uart\":{\"to_avr\":%llu,\"from_avr\":%llu,\"tx_dropped\":%llu,"
-               "\"rx_buffered\":%zu,\"connections\":%llu,\"xoff\":%d,\"cycles_per_byte\":%llu,"
+               "\"rx_buffered\":%zu,\"connections\":%llu,\"xoff\":%d,\"cycles_per_byte\":%llu,\"simavr_cycles_per_byte\":%llu,"
                "\"rx_latency_max_cycles\":%llu,\"rx_latency_mean_cycles\":%.3f,\"rx_vectors\":%llu,"
-               "\"offer_to_vector_max_cycles\":%llu,\"tx_unheard\":%llu,\"feed_waits\":%llu,\"vectors_requeued\":%llu},\"edges\":[",
-               id, sim_s(), wall, wall > 0 ? sim_s() / wall : 0.0, state_name(S.avr->state),
+               "\"offer_to_vector_max_cycles\":%llu,\"tx_unheard\":%llu,\"feed_waits\":%llu,\"vectors_requeued\":%llu,\"timing_fixes\":%llu},\"edges\":[",
+               id, sim_s(), wall, wall > 0 ? sim_s() / wall : 0.0, S.speed_cap, S.host_lead_s, S.pauses, S.paused_wall_s,
+               state_name(S.avr->state),
                (unsigned)S.avr->pc, S.board.resets, S.board.watchdog_resets, S.crashes,
                (unsigned long long)S.board.plant_steps, (unsigned long long)u->bytes_to_avr,
                (unsigned long long)u->bytes_from_avr, (unsigned long long)u->tx_dropped, u->rx.len,
                (unsigned long long)u->connections, u->xoff,
-               (unsigned long long)uart_bridge_cycles_per_byte(u), (unsigned long long)u->latency_max_cycles,
+               (unsigned long long)uart_bridge_cycles_per_byte(u),
+               (unsigned long long)(u->uart ? u->uart->cycles_per_byte : 0), (unsigned long long)u->latency_max_cycles,
                u->latency_count ? (double)u->latency_sum_cycles / (double)u->latency_count : 0.0,
                (unsigned long long)u->latency_count, (unsigned long long)u->offer_to_vector_max_cycles,
                (unsigned long long)u->tx_unheard, (unsigned long long)u->feed_waits,
-               (unsigned long long)u->vectors_requeued);
+               (unsigned long long)u->vectors_requeued, (unsigned long long)u->uart_timing_fixes);
     for (int i = 0; i < BOARD_CHANNELS; i++)
         ctl_printf(i ? ",%llu" : "%llu", (unsigned long long)S.board.ch[i].enc.edges);
     ctl_printf("],\"min_edge_gap_cycles\":[");
@@ -527,6 +537,23 @@ static void handle_line(const char *text) {
         }
         S.crash_policy = strcmp(p->str, "halt") == 0 ? "halt" : "reset";
         reply_ok_time(id);
+    } else if (strcmp(cmd, "speed_cap") == 0) {
+        const jl_field_t *x = jl_get(&o, "sim_per_wall");
+        if (!x || !((x->kind == JL_NUMBER && x->number >= 0 && x->number <= 1000) || x->kind == JL_NULL)) {
+            reply_error(id, "speed_cap needs \"sim_per_wall\": a number in [0, 1000] (simulated s per wall s) "
+                            "or 0/null (as fast as possible)");
+            return;
+        }
+        const jl_field_t *lead = jl_get(&o, "host_lead_s");
+        if (lead && !(lead->kind == JL_NUMBER && lead->number >= 0 && lead->number <= 3600)) {
+            reply_error(id, "speed_cap: \"host_lead_s\" must be a number in [0, 3600] (0: never pause)");
+            return;
+        }
+        if (lead) S.host_lead_s = lead->number;
+        S.speed_cap = x->kind == JL_NUMBER ? x->number : 0.0;
+        S.cap_wall0 = wall_now(); /* the cap counts from now: no burst to catch up, no debt */
+        S.cap_sim0 = sim_s();
+        reply_ok_time(id);
     } else if (strcmp(cmd, "analog") == 0) {
         cmd_analog(id, &o);
     } else if (strcmp(cmd, "shaft") == 0) {
@@ -549,7 +576,7 @@ static void handle_line(const char *text) {
         S.quit = 1;
     } else {
         reply_error(id, "unknown cmd \"%s\"; allowed: ping time info wait reset set params stall speed "
-                        "truth_flush stats eeprom_save crash_policy analog plant shaft quit", cmd);
+                        "truth_flush stats eeprom_save crash_policy speed_cap analog plant shaft quit", cmd);
     }
 }
 
@@ -589,8 +616,12 @@ static void service(void) {
     uart_bridge_service(&S.uart);
     service_control();
     service_waits();
-    if (S.realtime) {
-        double ahead = sim_s() - (wall_now() - S.wall_start);
+    if (S.speed_cap > 0) {
+        double ahead = (sim_s() - S.cap_sim0) / S.speed_cap - (wall_now() - S.cap_wall0);
+        /* Behind the cap (the simulator was descheduled, or is slower than the cap): make up at
+         * most 20 ms of wall time, so a stall is not followed by a burst above the cap that the
+         * host, stalled by the same load, cannot follow. */
+        if (ahead < -0.02) S.cap_wall0 -= ahead + 0.02;
         if (ahead > 0.002) {
             struct timespec ts = {0, (long)(fmin(ahead, 0.05) * 1e9)};
             nanosleep(&ts, NULL);
@@ -626,7 +657,10 @@ static void usage(void) {
             "  --plant C=KIND       plant of channel C: motor_tsa (default), finger, tcs; repeatable\n"
             "  --set [C.]NAME=VAL   override a plant constant (channel C or all), repeatable\n"
             "  --crash-policy P     halt (default) or reset: what the board does when the CPU crashes\n"
-            "  --realtime           throttle to real time (default: as fast as possible)\n");
+            "  --realtime           throttle to real time (the same as --speed 1)\n"
+            "  --speed X            at most X simulated seconds per wall second (default 0: as fast as possible)\n"
+            "  --host-lead S        with a host connected, run at most S simulated seconds past its last bytes\n"
+            "                       (pauses while a stalled host is silent; default 0: never pause)\n");
     exit(2);
 }
 
@@ -656,7 +690,9 @@ static void parse_args(int argc, char **argv) {
         else if (!strcmp(a, "--set")) { NEED_ARG(); if (S.n_sets < MAX_SETS) S.sets[S.n_sets++] = argv[++i]; }
         else if (!strcmp(a, "--plant")) { NEED_ARG(); if (S.n_plants < MAX_SETS) S.plants[S.n_plants++] = argv[++i]; }
         else if (!strcmp(a, "--crash-policy")) { NEED_ARG(); S.crash_policy = argv[++i]; }
-        else if (!strcmp(a, "--realtime")) S.realtime = 1;
+        else if (!strcmp(a, "--realtime")) S.speed_cap = 1;
+        else if (!strcmp(a, "--speed")) { NEED_ARG(); S.speed_cap = atof(argv[++i]); }
+        else if (!strcmp(a, "--host-lead")) { NEED_ARG(); S.host_lead_s = atof(argv[++i]); }
         else if (!strcmp(a, "--help") || !strcmp(a, "-h")) usage();
         else die("unknown option %s (try --help)", a);
     }
@@ -666,6 +702,8 @@ static void parse_args(int argc, char **argv) {
     if (!(S.truth_rate_hz > 0 && S.truth_rate_hz <= 1e5)) die("--truth-rate must be in (0, 1e5]");
     if (S.freq < 1000000 || S.freq > 32000000) die("--freq must be in [1e6, 3.2e7]");
     if (!(S.supply_V >= 0 && S.supply_V <= 60)) die("--supply must be in [0, 60]");
+    if (!(S.speed_cap >= 0 && S.speed_cap <= 1000)) die("--speed must be in [0, 1000] (0: as fast as possible)");
+    if (!(S.host_lead_s >= 0 && S.host_lead_s <= 3600)) die("--host-lead must be in [0, 3600] s (0: off)");
     if (strcmp(S.crash_policy, "halt") && strcmp(S.crash_policy, "reset")) die("--crash-policy must be halt or reset");
 }
 
@@ -779,10 +817,28 @@ int main(int argc, char **argv) {
     fprintf(stderr, "tsasim: UART0 at socket://127.0.0.1:%u%s%s\n", S.uart.port,
             S.uart.pty_master >= 0 ? " and " : "", S.uart.pty_master >= 0 ? S.uart.pty_path : "");
 
-    S.wall_start = wall_now();
+    S.wall_start = S.cap_wall0 = wall_now();
+    S.cap_sim0 = sim_s();
     S.service_cycles = avr_usec_to_cycles(S.avr, 200);
     S.last_state = S.avr->state;
     while (!S.quit) {
+        if (S.host_lead_s > 0 && S.uart.client_fd >= 0 && S.n_waits == 0 &&
+            S.avr->cycle > S.uart.host_rx_at + (avr_cycle_count_t)(S.host_lead_s * S.freq)) {
+            /* The host fell silent (a stalled process on a loaded machine): hold simulated time
+             * until it speaks again, and do not let the speed cap make up for the pause. */
+            if (!S.in_pause) S.pauses++;
+            S.in_pause = 1;
+            double w0 = wall_now();
+            struct timespec ts = {0, 500000};
+            nanosleep(&ts, NULL);
+            service();
+            double paused = wall_now() - w0;
+            S.paused_wall_s += paused;
+            S.cap_wall0 += paused;
+            if (stop_signal) S.quit = 1;
+            continue;
+        }
+        S.in_pause = 0;
         avr_cycle_count_t until = S.avr->cycle + S.service_cycles;
         for (int i = 0; i < S.n_waits; i++)
             if (S.waits[i].target < until) until = S.waits[i].target;

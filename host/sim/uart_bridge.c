@@ -18,10 +18,12 @@
 /* ATmega2560 USART0 registers (data space) and bits. */
 #define A_UCSR0A 0xC0
 #define A_UCSR0B 0xC1
+#define A_UCSR0C 0xC2
 #define A_UBRR0L 0xC4
 #define A_UBRR0H 0xC5
 #define U2X0_BIT 0x02
 #define RXEN0_BIT 0x10
+#define UCSZ02_BIT 0x04
 #define RXC0_BIT 0x80
 #define USART0_RX_VECTOR 25
 #define VECTOR_SWEEP_CYCLES 4096u /* 256 us at 16 MHz */
@@ -62,7 +64,12 @@ avr_cycle_count_t uart_bridge_cycles_per_byte(const uart_bridge_t *u) {
     const uint8_t *d = u->avr->data;
     unsigned ubrr = (unsigned)(d[A_UBRR0L] | ((d[A_UBRR0H] & 0x0F) << 8));
     unsigned per_bit = (ubrr + 1u) * ((d[A_UCSR0A] & U2X0_BIT) ? 8u : 16u);
-    return (avr_cycle_count_t)per_bit * 10u; /* start + 8 data + stop */
+    /* start + data (UCSZ0 2:0, "reserved" codes as 8) + parity (UPM0 != 0) + stop bits (USBS0) */
+    static const unsigned data_bits[8] = {5, 6, 7, 8, 8, 8, 8, 9};
+    uint8_t c = d[A_UCSR0C];
+    unsigned bits = 1u + data_bits[((c >> 1) & 3u) | ((d[A_UCSR0B] & UCSZ02_BIT) ? 4u : 0u)] +
+                    ((c & 0x30u) ? 1u : 0u) + ((c & 0x08u) ? 2u : 1u);
+    return (avr_cycle_count_t)per_bit * bits;
 }
 
 /* simavr's own USART0 state: its input FIFO and the frame time it uses for RXC. */
@@ -115,8 +122,22 @@ static int vector_queued(const avr_int_table_t *t, const avr_int_vector_t *v) {
         if (t->pending.buffer[i] == v) return 1;
     return 0;
 }
+/* simavr 1.6 times each UART byte with the registers as they are when UBRR0L is written, and
+ * always counts a parity bit: the firmware sets U2X0 after UBRR0L (either order is right on the
+ * chip), so simavr sent 8N1 at 1 Mbaud as 11 bits of 2 us (45 kB/s instead of 100 kB/s). Keep
+ * its byte time at the frame the registers describe now (10 bits for 8N1, U2X0 honoured). */
+static void sync_uart_timing(uart_bridge_t *u) {
+    if (!u->uart) return;
+    avr_cycle_count_t frame = uart_bridge_cycles_per_byte(u);
+    if (u->uart->cycles_per_byte != frame) {
+        u->uart->cycles_per_byte = frame;
+        u->uart_timing_fixes++;
+    }
+}
+
 static avr_cycle_count_t vector_sweep(avr_t *avr, avr_cycle_count_t when, void *param) {
     uart_bridge_t *u = param;
+    sync_uart_timing(u);
     avr_int_table_t *t = &avr->interrupts;
     for (unsigned k = 0; k < t->vector_count; k++) {
         avr_int_vector_t *v = t->vector[k];
@@ -267,6 +288,7 @@ static void read_host(uart_bridge_t *u, int fd, int is_socket) {
         ssize_t n = read(fd, buf, room < sizeof buf ? room : sizeof buf);
         if (n > 0) {
             ring_push(&u->rx, buf, (size_t)n);
+            u->host_rx_at = u->avr->cycle;
             arm_feed(u);
             continue;
         }
@@ -313,6 +335,7 @@ void uart_bridge_service(uart_bridge_t *u) {
         setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
         u->client_fd = fd;
         u->connections++;
+        u->host_rx_at = u->avr->cycle;
     }
     if (u->client_fd >= 0) read_host(u, u->client_fd, 1);
     if (u->pty_master >= 0) read_host(u, u->pty_master, 0);

@@ -34,6 +34,8 @@ typedef struct {
     avr_cycle_count_t last_fed_at;
     uint64_t feed_waits;          /* feed checks that found the previous byte not yet read */
     uint64_t vectors_requeued;    /* pending vectors simavr lost from its full queue, re-queued */
+    uint64_t uart_timing_fixes;   /* times simavr's byte time was set to the registers' frame */
+    avr_cycle_count_t host_rx_at; /* simulated time the host last sent bytes (or connected) */
     /* tx_dropped: lost because the host fell UART_BRIDGE_TX_CAP behind; tx_unheard: nobody
      * connected (or nobody reading the pty), as with a closed serial port */
     uint64_t bytes_to_avr, bytes_from_avr, tx_dropped, tx_unheard, connections;
