@@ -190,3 +190,47 @@ def test_reply_cache_recognises_a_resend_behind_six_newer_commands() -> None:
     # Executed again, the row index still keeps it from being appended twice.
     assert fresh.name == "ack" and fresh.payload != first.payload
     assert before["stream_free"] - after["stream_free"] == 5
+
+
+def test_ack_tick_is_the_last_tick_before_the_setpoint_took_effect() -> None:
+    # The reply's tick is read in the same atomic block as the change (control::take_effect): the
+    # telemetry of that tick still shows the previous setpoint and the next tick's the new one, even
+    # when a tick interrupts the command between the change and the reply. Rows played by a stream
+    # (hold tick - first push tick - underruns) then equal the rows sent exactly.
+    require_sim()
+    with SimulatedBoard(elf=FW_ELF, truth=False) as board:
+        link = FwLink(board)
+        link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 1, "tick_period_us": 2000})
+        holds, streams = [], []
+        for k in range(40):
+            value = 0.5 + 0.25 * (k % 4)  # 625 encoder counts apart: each value names its command
+            holds.append((link.call("set_setpoint", value=[value, 0, 0, 0], mask=1)["tick"], value))
+            link.wait_sim(0.004)
+        link.call("set_setpoint", value=[1.0, 0, 0, 0], mask=1)  # what each stream starts from
+        for k in range(12):
+            rows = [[2.0 + 0.1 * k + 0.01 * r, 0.0, 0.0, 0.0] for r in range(10)]
+            u0 = link.status()["underruns"]
+            first = link.call("stream_setpoints", rows=5, mask=1, first_row=10 * k, value=rows[:5])["tick"]
+            link.call("stream_setpoints", rows=5, mask=1, first_row=10 * k + 5, value=rows[5:])
+            link.wait_sim(0.02)
+            hold = link.call("set_setpoint", value=[1.0, 0, 0, 0], mask=1)["tick"]
+            u1 = link.status()["underruns"]
+            streams.append((first, hold, u1 - u0, rows))
+            link.wait_sim(0.004)
+        link.wait_sim(0.05)  # the telemetry of the last commands
+        link.close()
+    sp = {t["tick"]: round(t["setpoint_turns"][0], 4) for t in link.telemetry}
+    checked = 0
+    previous = None
+    for tick, value in holds:
+        if previous is not None and tick in sp and tick + 1 in sp:
+            assert (sp[tick], sp[tick + 1]) == (previous, value), f"hold acknowledged at tick {tick}"
+            checked += 1
+        previous = value
+    assert checked >= 30  # telemetry of nearly every command's ticks arrived
+    for first, hold, underruns, rows in streams:
+        assert hold - first - underruns == 10  # rows played == rows sent
+        if first in sp and first + 1 in sp:
+            assert (sp[first], sp[first + 1]) == (1.0, round(rows[0][0], 4)), f"first push at tick {first}"
+        if hold in sp and hold + 1 in sp:
+            assert (sp[hold], sp[hold + 1]) == (round(rows[-1][0], 4), 1.0), f"hold at tick {hold}"

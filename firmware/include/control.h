@@ -48,6 +48,9 @@ enum : uint8_t { STREAM_COLUMN_COUNTS = 0, STREAM_COLUMN_HYSTERETIC = 1, STREAM_
 // Append rows to the stream ring for channels in mask; false if not enough free rows.
 bool stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds);
 uint16_t stream_free();
+// For the reply of the command being handled: the tick and free ring rows at which its setpoint
+// change (set_hold, set_model_desired, stream_push) took effect, or now if it changed none.
+void take_effect(uint32_t *tick, uint16_t *free_rows);
 void clear_faults(uint8_t mask);
 void estop();
 void zero_encoders(uint8_t mask);

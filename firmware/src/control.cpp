@@ -46,6 +46,12 @@ volatile uint8_t stream_tail;  // tick reads
 
 volatile uint32_t ticks;
 uint32_t underruns;
+// The tick and free ring rows at which the command being handled took effect, read in the same
+// atomic block as the change: a tick running between the change and the reply then lands on the
+// right side, so (hold tick - first push tick - underruns) counts the rows played exactly.
+uint32_t effect_tick;
+uint16_t effect_free;
+uint8_t effect_noted;
 uint16_t period_us;
 uint16_t period_counts;        // timer 1 counts per tick (OCR1A + 1)
 uint32_t lease_timeout_us;     // 0 = off
@@ -76,6 +82,16 @@ uint8_t t_tick_in_sleep;
 uint32_t sleep_cycles_total;
 
 inline uint8_t stream_used() { return (uint8_t)((stream_head - stream_tail) & (FW_STREAM_ROWS - 1u)); }
+
+// Interrupts off. The first change of a command counts (set_setpoint: the hold before the models).
+inline void note_effect_locked()
+{
+    if (!effect_noted) {
+        effect_noted = 1;
+        effect_tick = ticks;
+        effect_free = (uint16_t)(FW_STREAM_ROWS - 1u - stream_used());
+    }
+}
 
 inline void output(uint8_t c, uint8_t how, int16_t duty)
 {
@@ -432,6 +448,7 @@ void set_hold(uint8_t mask, const float turns[TSA_NUM_CHANNELS])
                 models::forget_locked(c);
             }
         }
+        note_effect_locked();
     }
 }
 
@@ -445,10 +462,28 @@ void set_model_desired(uint8_t mask, const float value[TSA_NUM_CHANNELS])
                 models::set_desired_locked(c, value[c], state[c].hold);
             }
         }
+        if (mask != 0) {
+            note_effect_locked();
+        }
     }
 }
 
 uint16_t stream_free() { return (uint16_t)(FW_STREAM_ROWS - 1u - stream_used()); }
+
+void take_effect(uint32_t *tick, uint16_t *free_rows)
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        if (effect_noted) {
+            *tick = effect_tick;
+            *free_rows = effect_free;
+            effect_noted = 0;
+        } else {
+            *tick = ticks;
+            *free_rows = (uint16_t)(FW_STREAM_ROWS - 1u - stream_used());
+        }
+    }
+}
 
 bool stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds)
 {
@@ -480,6 +515,7 @@ bool stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNE
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         stream_head = head;  // publish after the rows are written
+        note_effect_locked();
         for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
             if (mask & (1u << c)) {
                 state[c].mode = TSA_SP_MODE_STREAM;

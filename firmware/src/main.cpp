@@ -140,7 +140,8 @@ void nak(uint8_t error, uint8_t field = TSA_NO_FIELD, uint8_t block = TSA_NO_FIE
     out.nak.field = field;
     out.nak.block = block;
     out.nak.next_row = stream_next_row;
-    out.nak.free_slots = control::stream_free();
+    uint32_t tick;
+    control::take_effect(&tick, &out.nak.free_slots);
     reply(TSA_MSG_ID_NAK, &out.nak, sizeof(out.nak));
 }
 
@@ -148,8 +149,7 @@ void ack()
 {
     out.ack.cmd_type = frame.type;
     out.ack.reserved = 0;
-    out.ack.free_slots = control::stream_free();
-    out.ack.tick = control::tick_count();
+    control::take_effect(&out.ack.tick, &out.ack.free_slots);  // when the command took effect
     out.ack.next_row = stream_next_row;
     out.ack.reserved2 = 0;
     reply(TSA_MSG_ID_ACK, &out.ack, sizeof(out.ack));
