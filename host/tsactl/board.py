@@ -60,9 +60,13 @@ class WireCodec:
     seq_modulus = 256  # frame SEQ is one byte
     telemetry_seq_modulus = 256
 
-    def __init__(self, idle_timeout_s: float = 0.05) -> None:
+    # A frame cut short is dropped after this long without bytes. Generous: on a loaded machine
+    # the simulator (or the host) is descheduled mid-frame for tens of ms, and the rest follows;
+    # a real break needs no timeout to recover, the next frame's CRC check resynchronises.
+    def __init__(self, idle_timeout_s: float = 0.5, clock: Callable[[], float] = time.monotonic) -> None:
+        self._clock = clock
         self._decoder = p.FrameDecoder()
-        self._last_byte = time.monotonic()
+        self._last_byte = clock()
         self._idle_timeout_s = idle_timeout_s
         self._stats_seen = dict(self._decoder.stats)
 
@@ -70,7 +74,7 @@ class WireCodec:
         return p.encode_frame(seq, msg_type, payload)
 
     def feed(self, data: bytes) -> list[Event]:
-        now = time.monotonic()
+        now = self._clock()
         if data:
             frames = self._decoder.feed(data)
             self._last_byte = now

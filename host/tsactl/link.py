@@ -19,6 +19,11 @@ What the link guarantees:
 * a boot announcement with a new boot counter is a device reset: pending commands fail with
   :class:`DeviceReset` (their effect is unknown and the device state is gone);
 * telemetry sequence gaps are counted as lost samples; link faults (CRC, framing) are counted.
+
+Time comes from ``clock`` (``time.monotonic`` by default). With ``start_reader=False`` no reader
+thread runs: the caller feeds received bytes with :meth:`Link.feed` at the times it chooses and
+retransmissions fall due at :meth:`Link.next_deadline`, so a test can run the whole protocol in
+virtual time (tests/test_link_faults.py: 10,000 commands through 1 % faults in seconds).
 """
 
 from __future__ import annotations
@@ -176,8 +181,10 @@ class Link:
     def __init__(self, transport: Any, codec: Codec, config: LinkConfig | None = None, *,
                  on_telemetry: Callable[[Telemetry], None] | None = None,
                  on_boot: Callable[[Boot], None] | None = None,
-                 on_fault: Callable[[LinkFault], None] | None = None) -> None:
+                 on_fault: Callable[[LinkFault], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic, start_reader: bool = True) -> None:
         self.transport = transport
+        self._clock = clock
         self.codec = codec
         self.config = config or LinkConfig()
         if codec.seq_modulus < 2 * self.config.window + 1:
@@ -200,8 +207,10 @@ class Link:
         self._tlm_expected: int | None = None
         self._closed = False
         self._transport_error: BaseException | None = None
-        self._reader = threading.Thread(target=self._read_loop, name="tsactl-link-reader", daemon=True)
-        self._reader.start()
+        self._reader: threading.Thread | None = None
+        if start_reader:
+            self._reader = threading.Thread(target=self._read_loop, name="tsactl-link-reader", daemon=True)
+            self._reader.start()
 
     # ---- commands -------------------------------------------------------------------
     @property
@@ -211,11 +220,14 @@ class Link:
 
     def submit(self, msg_type: int, payload: bytes = b"", *, block_s: float | None = None) -> PendingCommand:
         """Send a command once the window has room; returns at once with a handle."""
-        deadline = None if block_s is None else time.monotonic() + block_s
+        deadline = None if block_s is None else self._clock() + block_s
         with self._window_free:
             while self._span_locked() >= self.config.window:
                 self._check_open()
-                left = None if deadline is None else deadline - time.monotonic()
+                if self._reader is None:
+                    raise LinkTimeout(f"window full ({self.config.window} commands unacknowledged); without a reader "
+                                      "thread, feed() the replies first (has_room() tells when a command fits)")
+                left = None if deadline is None else deadline - self._clock()
                 if left is not None and left <= 0:
                     raise LinkTimeout(f"window full ({self.config.window} commands unacknowledged) for {block_s} s")
                 self._window_free.wait(0.05 if left is None else min(left, 0.05))
@@ -226,8 +238,18 @@ class Link:
             self._pending[seq] = cmd
             self._order.append(seq)
             self.stats.commands += 1
-            self._send_locked(cmd, time.monotonic())
+            self._send_locked(cmd, self._clock())
         return cmd
+
+    def has_room(self) -> bool:
+        """A command can be submitted without waiting for the window."""
+        with self._lock:
+            return self._span_locked() < self.config.window
+
+    def next_deadline(self) -> float | None:
+        """The clock time at which the next retransmission (or give-up) falls due, None if idle."""
+        with self._lock:
+            return min((self._pending[q].deadline for q in self._order), default=None)
 
     def _span_locked(self) -> int:
         # Sequence numbers from the oldest unacknowledged command to the next one to send. The
@@ -243,10 +265,10 @@ class Link:
 
     def drain(self, timeout_s: float | None = None) -> None:
         """Wait until no command is in flight (each either acked or failed)."""
-        end = None if timeout_s is None else time.monotonic() + timeout_s
+        end = None if timeout_s is None else self._clock() + timeout_s
         with self._window_free:
             while self._pending:
-                left = None if end is None else end - time.monotonic()
+                left = None if end is None else end - self._clock()
                 if left is not None and left <= 0:
                     raise LinkTimeout(f"{len(self._pending)} commands still unacknowledged after {timeout_s} s")
                 self._window_free.wait(0.05 if left is None else min(0.05, left))
@@ -352,33 +374,45 @@ class Link:
                     self._transport_error = exc
                     self._fail_all(LinkClosed(f"transport failed while reading: {exc}"))
                 return
-            now = time.monotonic()
-            events = self.codec.feed(data)  # empty data lets the codec time out a partial frame
-            self.stats.bytes_in += len(data)
-            callbacks: list[Callable[[], None]] = []
-            with self._lock:
-                for ev in events:
-                    if isinstance(ev, Ack):
-                        self._handle_ack(ev, now)
-                    elif isinstance(ev, Telemetry):
-                        self._handle_telemetry(ev)
-                        if self._on_telemetry:
-                            callbacks.append(lambda ev=ev: self._on_telemetry(ev))  # type: ignore[misc]
-                    elif isinstance(ev, Boot):
-                        self._handle_boot(ev)
-                        if self._on_boot:
-                            callbacks.append(lambda ev=ev: self._on_boot(ev))  # type: ignore[misc]
-                    elif isinstance(ev, LinkFault):
-                        self.stats.faults[ev.kind] = self.stats.faults.get(ev.kind, 0) + 1
-                        if self._on_fault:
-                            callbacks.append(lambda ev=ev: self._on_fault(ev))  # type: ignore[misc]
-                try:
-                    self._retransmit_due(now)
-                except LinkClosed as exc:
-                    self._fail_all_locked(exc)
-                    return
-            for cb in callbacks:
-                cb()
+            if not self._process(data, self._clock()):
+                return
+
+    def feed(self, data: bytes, now: float | None = None) -> None:
+        """Without a reader thread: take received bytes (b"" to just let time pass) at ``now``
+        (default: the clock), then send what is due for retransmission."""
+        if self._reader is not None:
+            raise LinkError("feed() is for links built with start_reader=False")
+        self._process(bytes(data), self._clock() if now is None else now)
+
+    def _process(self, data: bytes, now: float) -> bool:
+        """Decode, dispatch and retransmit; False once the transport failed."""
+        events = self.codec.feed(data)  # empty data lets the codec time out a partial frame
+        self.stats.bytes_in += len(data)
+        callbacks: list[Callable[[], None]] = []
+        with self._lock:
+            for ev in events:
+                if isinstance(ev, Ack):
+                    self._handle_ack(ev, now)
+                elif isinstance(ev, Telemetry):
+                    self._handle_telemetry(ev)
+                    if self._on_telemetry:
+                        callbacks.append(lambda ev=ev: self._on_telemetry(ev))  # type: ignore[misc]
+                elif isinstance(ev, Boot):
+                    self._handle_boot(ev)
+                    if self._on_boot:
+                        callbacks.append(lambda ev=ev: self._on_boot(ev))  # type: ignore[misc]
+                elif isinstance(ev, LinkFault):
+                    self.stats.faults[ev.kind] = self.stats.faults.get(ev.kind, 0) + 1
+                    if self._on_fault:
+                        callbacks.append(lambda ev=ev: self._on_fault(ev))  # type: ignore[misc]
+            try:
+                self._retransmit_due(now)
+            except LinkClosed as exc:
+                self._fail_all_locked(exc)
+                return False
+        for cb in callbacks:
+            cb()
+        return True
 
     def _handle_telemetry(self, ev: Telemetry) -> None:
         self.stats.telemetry_frames += 1
@@ -440,7 +474,8 @@ class Link:
         if self._closed:
             return
         self._closed = True
-        self._reader.join(timeout=1.0)
+        if self._reader is not None:
+            self._reader.join(timeout=1.0)
         self._fail_all(LinkClosed("link closed"))
         try:
             self.transport.close()

@@ -100,7 +100,11 @@ class FaultCounters:
 
 
 @dataclass
-class _Direction:
+class FaultChannel:
+    """One direction of a faulty line: ``inject(data, now)`` queues the bytes that survive (with
+    their release times), ``take_due(now, limit)`` hands out those due. Driven by explicit times,
+    so it serves real-time wrappers (FaultyTransport) and virtual-time tests alike."""
+
     rates: FaultRates
     rng: random.Random
     counters: FaultCounters = field(default_factory=FaultCounters)
@@ -141,8 +145,8 @@ class FaultyTransport:
 
     def __init__(self, inner: Transport, rates: FaultRates, *, seed: int = 1, rx_rates: FaultRates | None = None) -> None:
         self.inner = inner
-        self._tx = _Direction(rates, random.Random(seed))
-        self._rx = _Direction(rx_rates or rates, random.Random(seed + 1))
+        self._tx = FaultChannel(rates, random.Random(seed))
+        self._rx = FaultChannel(rx_rates or rates, random.Random(seed + 1))
         self._lock = threading.Lock()
 
     @property

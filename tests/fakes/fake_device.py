@@ -8,6 +8,8 @@ It records every executed command so tests can check exactly-once execution.
 
 Serves one TCP connection on 127.0.0.1 (``device.url`` is a pyserial socket:// URL). The
 control tick is simulated in wall time (``tick_s``); telemetry every ``decimation`` ticks.
+With ``serve=False`` there is no socket and no thread: ``receive(data)`` takes host bytes and
+the replies go to ``on_output`` at once (virtual-time tests drive both ends themselves).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ CAPACITY = 63
 
 class FakeDevice:
     def __init__(self, *, tick_s: float = 0.001, decimation: int = 0, boot_counter: int = 1, announce: bool = True,
-                 silent: bool = False) -> None:
+                 silent: bool = False, serve: bool = True, on_output=None) -> None:
         self.tick_s = tick_s
         self.decimation = decimation
         self.boot_counter = boot_counter
@@ -45,13 +47,20 @@ class FakeDevice:
         self._cache: deque[tuple[int, int, bytes]] = deque(maxlen=p.LINK_REPLY_CACHE)
         self.next_row = 0  # running index of the next streamed row, as the firmware keeps it
         self._tlm_seq = 0
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
+        self._on_output = on_output
+        self._conn: socket.socket | None = None
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._srv: socket.socket | None = None
+        self._dec = p.FrameDecoder()
+        if not serve:
+            self.url = ""
+            return
         self._srv = socket.socket()
         self._srv.bind(("127.0.0.1", 0))
         self._srv.listen(1)
         self.url = f"socket://127.0.0.1:{self._srv.getsockname()[1]}"
-        self._conn: socket.socket | None = None
-        self._stop = threading.Event()
         self._threads = [threading.Thread(target=self._serve, daemon=True), threading.Thread(target=self._ticker, daemon=True)]
         for t in self._threads:
             t.start()
@@ -85,7 +94,15 @@ class FakeDevice:
         self._send_unsolicited("boot", self._hello())
 
     # ---- wire ----
+    def receive(self, data: bytes) -> None:
+        """Host bytes (serve=False): decode and handle every complete frame now."""
+        for f in self._dec.feed(data):
+            self._handle(f)
+
     def _write(self, data: bytes) -> None:
+        if self._on_output is not None:
+            self._on_output(data)
+            return
         conn = self._conn
         if conn is not None:
             try:
