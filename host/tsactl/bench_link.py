@@ -1,6 +1,8 @@
 """`make bench`: four-channel setpoint streaming at 1,000,000 baud with telemetry on, on the
-simulated board throttled to real time (1 ms control tick, telemetry every tick), over 60 s.
-Rows are sent one stream command (5 rows) at a time, see Board.stream."""
+simulated board throttled to real time (1 ms control tick, telemetry every tick), over 60 s,
+with one stream command (5 rows) in flight and then the link window. Besides the host's view
+(rows/s, underruns, telemetry frames, line use) it reports the device's: telemetry frames it
+skipped (DIAG telemetry_dropped) and the share of its CPU cycles spent asleep and in the tick."""
 
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from tsactl.trajectory import Trajectory
 SIM_SECONDS = 60.0
 TICK_US = 1000
 BAUD = 1_000_000
+F_CPU_HZ = 16e6
 
 
 def _phase(pipeline: int) -> list[dict]:
@@ -32,6 +35,8 @@ def _phase(pipeline: int) -> list[dict]:
             t = np.arange(n) * TICK_US * 1e-6
             sp = 5.0 + 2.0 * np.sin(2 * np.pi * 0.2 * t[:, None] + np.arange(4)[None, :])
             traj = Trajectory(t, sp, (1, 2, 3, 4), interpolation="linear")
+            board.diag()  # starts the device's timing window (DIAG resets its cycle sums)
+            dropped0 = int(board.diag()["telemetry_dropped"])
             sim0, wall0 = sim.sim_time_s(), time.monotonic()
             bytes_in0, bytes_out0 = board.link.stats.bytes_in, board.link.stats.bytes_out
             try:
@@ -41,6 +46,8 @@ def _phase(pipeline: int) -> list[dict]:
                 return [{"name": f"{tag}.completed", "value": 0, "unit": "bool"},
                         {"name": f"{tag}.commands_acknowledged", "value": board.link.stats.acks, "unit": "commands"}]
             sim_s, wall_s = sim.sim_time_s() - sim0, time.monotonic() - wall0
+            diag = board.diag()
+            cycles = sim_s * F_CPU_HZ
             stats = board.link.stats
             line_bytes_per_s = BAUD / 10  # 8N1
             up = (stats.bytes_out - bytes_out0) / sim_s / line_bytes_per_s
@@ -56,6 +63,9 @@ def _phase(pipeline: int) -> list[dict]:
         {"name": f"{tag}.telemetry_per_sim_s", "value": tlm["tick"].size / sim_s, "unit": "frames/s"},
         {"name": f"{tag}.telemetry_lost_seq_gaps", "value": stats.telemetry_lost, "unit": "frames"},
         {"name": f"{tag}.telemetry_skipped_tick_gaps", "value": tick_gaps, "unit": "frames"},
+        {"name": f"{tag}.device_telemetry_dropped", "value": int(diag["telemetry_dropped"]) - dropped0, "unit": "frames"},
+        {"name": f"{tag}.device_cpu_asleep", "value": diag["sleep_cycles"] / cycles, "unit": "fraction"},
+        {"name": f"{tag}.device_cpu_in_tick", "value": diag["tick_cycles_sum"] / cycles, "unit": "fraction"},
         {"name": f"{tag}.line_use_host_to_device", "value": up, "unit": "fraction"},
         {"name": f"{tag}.line_use_device_to_host", "value": down, "unit": "fraction"},
         {"name": f"{tag}.srtt", "value": (stats.srtt_s or 0.0) * 1e3, "unit": "ms"},

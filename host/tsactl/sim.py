@@ -83,7 +83,12 @@ class SimulatedBoard:
     by :meth:`eeprom_save`), ``vcd`` a VCD trace file, ``params`` plant constants applied at start
     (``{"damping_Nms": 0.02}`` for every channel or ``{0: {...}, 2: {...}}`` per channel),
     ``pty`` to also expose UART0 as a pseudo-terminal (``board.pty_path``), ``realtime`` to
-    throttle to wall-clock speed, ``crash_policy`` "halt" or "reset" (what the board does when
+    throttle to wall-clock speed, ``speed`` a speed cap in simulated seconds per wall second (the
+    simulator runs as fast as the host allows but no faster; ``realtime`` is ``speed=1``; change it
+    later with :meth:`set_speed_cap`), ``host_lead_s`` to pause simulated time while a connected
+    host has sent nothing for that long in simulated time (a host process stalled on a loaded
+    machine then costs wall time, not underruns; ``stats()["host_pauses"]`` counts the pauses;
+    waits in simulated time (:meth:`wait_sim_time`) run regardless), ``crash_policy`` "halt" or "reset" (what the board does when
     the CPU crashes or stops), ``truth_csv`` a CSV copy of the ground truth, ``truth=False`` to
     record no ground truth (long interactive sessions: the record grows by 392 bytes per sample),
     ``channel_plants`` the plant kind per channel (``{0: "finger", 3: "tcs"}``, see RIG_PLANTS;
@@ -106,6 +111,8 @@ class SimulatedBoard:
         plant_step_us: float = 20.0,
         supply_V: float = 12.0,
         realtime: bool = False,
+        speed: float | None = None,
+        host_lead_s: float | None = None,
         crash_policy: str = "halt",
         stall_timeout_s: float = 20.0,
         channel_plants: Mapping[int, str] | None = None,
@@ -133,8 +140,17 @@ class SimulatedBoard:
         ]  # fmt: skip
         if pty:
             args.append("--pty")
-        if realtime:
-            args.append("--realtime")
+        if realtime and speed is not None and speed != 1.0:
+            raise ValueError(f"realtime=True means speed=1; got speed={speed!r} too")
+        cap = 1.0 if realtime else _check_speed(speed)
+        if cap:
+            args += ["--speed", repr(cap)]
+        self.speed_cap = cap
+        if host_lead_s is not None:
+            lead = float(host_lead_s)
+            if not (math.isfinite(lead) and 0.0 <= lead <= 3600.0):
+                raise ValueError(f"host_lead_s must be 0..3600 simulated seconds (0: never pause), got {host_lead_s!r}")
+            args += ["--host-lead", repr(lead)]
         if self.eeprom is not None:
             args += ["--eeprom", str(self.eeprom)]
         if self.vcd is not None:
@@ -374,6 +390,13 @@ class SimulatedBoard:
         reset_latency starts a new RX-latency window after this reading."""
         return self.command("stats", reset_latency=bool(reset_latency))
 
+    def set_speed_cap(self, sim_per_wall: float | None) -> None:
+        """At most ``sim_per_wall`` simulated seconds per wall second from now on (None or 0: as
+        fast as possible). The cap counts from the moment it is set: no burst to catch up."""
+        cap = _check_speed(sim_per_wall)
+        self.command("speed_cap", sim_per_wall=cap)
+        self.speed_cap = cap
+
     def eeprom_save(self, path: str | os.PathLike[str] | None = None) -> None:
         self.command("eeprom_save", **({"path": str(path)} if path is not None else {}))
 
@@ -485,6 +508,15 @@ def _check_channel(channel: int) -> int:
     return int(channel)
 
 
+def _check_speed(speed: float | None) -> float:
+    if speed is None:
+        return 0.0
+    x = float(speed)
+    if not (math.isfinite(x) and 0.0 <= x <= 1000.0):
+        raise ValueError(f"speed cap must be 0..1000 simulated seconds per wall second (0 or None: as fast as possible), got {speed!r}")
+    return x
+
+
 def _check_load_g(grams: float) -> float:
     g = float(grams)
     if not (math.isfinite(g) and 50.0 <= g <= 5000.0):
@@ -531,6 +563,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--vcd", help="VCD trace file")
     parser.add_argument("--url-file", help="write the UART0 URL to this file")
     parser.add_argument("--fast", action="store_true", help="run as fast as possible instead of real time")
+    parser.add_argument("--speed", type=float, default=None,
+                        help="speed cap in simulated seconds per wall second (default 1: real time; with --fast: none)")
     parser.add_argument(
         "--plant", action="append", default=[], metavar="C=KIND",
         help=f"plant of channel C ({', '.join(PLANT_KINDS)}); repeatable; --rig: 0=finger 3=tcs",
@@ -546,7 +580,7 @@ def main(argv: list[str] | None = None) -> int:
         plants[int(ch)] = kind
     with SimulatedBoard(
         elf=args.elf, eeprom=args.eeprom, vcd=args.vcd, port=args.port, pty=args.pty,
-        realtime=not args.fast, truth=False, channel_plants=plants, tcs_load_g=args.tcs_load_g,
+        speed=args.speed if args.speed is not None else (0.0 if args.fast else 1.0), truth=False, channel_plants=plants, tcs_load_g=args.tcs_load_g,
     ) as board:  # fmt: skip
         board.run_forever(url_file=args.url_file)
     return 0

@@ -10,6 +10,15 @@ import click
 
 from tsactl.commands._link_options import handle_errors
 
+#: Simulated seconds per wall second. Unthrottled, the simulator runs 5-7x real time and a
+#: Python host on a busy machine falls behind its 8 ms rows (underruns); capped here it keeps up
+#: and the demo's 260 simulated seconds still take about a minute and a half (docs/cli.md).
+DEMO_SPEED = 3.0
+#: The simulator pauses when the host sent nothing for this long (simulated seconds), a sixth of
+#: the device's 63-row ring at the demo's 8 ms tick: a host process that the OS deschedules for a
+#: while then costs wall time instead of underruns (the pauses are reported).
+DEMO_HOST_LEAD_S = 0.04
+
 
 @click.command("demo")
 @click.option("--out-dir", type=click.Path(file_okay=False, path_type=Path), default=Path("build/demo"), show_default=True,
@@ -18,10 +27,14 @@ from tsactl.commands._link_options import handle_errors
               help="Parameter file to push (default params/default.toml: the dissertation's values).")
 @click.option("--cycles", type=int, default=4, show_default=True, help="Cycles of the characterisation steps.")
 @click.option("--random-count", type=int, default=10, show_default=True, help="Random setpoints per channel.")
+@click.option("--speed", type=click.FloatRange(0.1, 1000), default=DEMO_SPEED, show_default=True,
+              help="Simulator speed cap in simulated seconds per wall second: the board runs no faster than a "
+                   "host can stream to it (a real board runs at 1).")
 @handle_errors
-def demo(out_dir: Path, params_file: Path | None, cycles: int, random_count: int) -> None:
+def demo(out_dir: Path, params_file: Path | None, cycles: int, random_count: int, speed: float) -> None:
     """Start the simulated board, push the default parameters, run the characterisation steps on
-    channel 1 and a four-channel random trajectory, print the tracking summaries, shut down."""
+    channel 1 and a four-channel random trajectory, print the tracking summaries, shut down.
+    Exits non-zero if a run underran (the device found its setpoint ring empty)."""
     from tsactl import paramfile  # noqa: PLC0415
     from tsactl import trajectory as tj  # noqa: PLC0415
     from tsactl.board import Board  # noqa: PLC0415
@@ -33,8 +46,10 @@ def demo(out_dir: Path, params_file: Path | None, cycles: int, random_count: int
     params_file = params_file or root / "params" / "default.toml"
     t_start = time.monotonic()
     ps = paramfile.load(params_file)
-    with SimulatedBoard() as sim:
-        click.echo(f"simulated board up at {sim.url}")
+    underran: list[str] = []
+    with SimulatedBoard(speed=speed, host_lead_s=DEMO_HOST_LEAD_S, truth=False) as sim:
+        click.echo(f"simulated board up at {sim.url} (at most {speed:g} simulated s per wall s, pausing when the "
+                   f"host is silent for {DEMO_HOST_LEAD_S * 1e3:g} ms simulated)")
         with Board.connect(sim.url, reset=False) as board:
             g = board.get_params("global")
             cur = {ch: board.get_params("channel", ch) for ch in range(1, 5)}
@@ -51,12 +66,23 @@ def demo(out_dir: Path, params_file: Path | None, cycles: int, random_count: int
             ]
             for title, traj, name in runs:
                 sim_t0, wall_t0 = sim.sim_time_s(), time.monotonic()
+                st0 = sim.stats()
+                pauses0, paused0 = st0["host_pauses"], st0["host_paused_wall_s"]
                 click.echo(f"\n== {title}: {traj.description} ({traj.duration_s:g} s simulated)")
                 out = execute_run(board, traj, out_dir / f"demo-{name}.csv", plot=True, quiet=True,
                                   extra_meta={"demo": title})
                 click.echo(summary_text(out))
-                click.echo(f"({sim.sim_time_s() - sim_t0:.1f} s simulated in {time.monotonic() - wall_t0:.1f} s wall)")
+                st = sim.stats()
+                click.echo(f"({sim.sim_time_s() - sim_t0:.1f} s simulated in {time.monotonic() - wall_t0:.1f} s wall; "
+                           f"simulator paused for the host {st['host_pauses'] - pauses0} times, "
+                           f"{st['host_paused_wall_s'] - paused0:.1f} s wall)")
+                stream = out.get("stream") or {}
+                if stream.get("underruns", 0):  # ticks that found the ring empty before the last row
+                    underran.append(f"{title}: {stream['underruns']} underrun ticks")
     click.echo(f"\ndemo finished in {time.monotonic() - t_start:.1f} s wall; simulator shut down")
+    if underran:
+        raise click.ClickException("the device ran out of setpoints (" + "; ".join(underran) + "): the host did "
+                                   f"not keep up with the simulator at --speed {speed:g}; try a lower --speed")
 
 
 def register(group: click.Group) -> None:
