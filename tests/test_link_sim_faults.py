@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +18,11 @@ from tsactl.trajectory import Trajectory
 from tsactl.transport import FaultRates, FaultyTransport
 
 ELF = Path(__file__).resolve().parent.parent / "build" / "firmware" / "tsa_firmware.elf"
-COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "200"))
-# 1 % each against the firmware left a command unacknowledged after 80 tries (see docs/cli.md,
-# "Known limits"); 0.3 % each still corrupts about a third of the round trips.
+COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "3000"))  # 10000: the count, ~145 s
+# 0.3 % of bytes each dropped, corrupted, duplicated and delayed, both ways (about one round trip
+# in four damaged): 3,000 commands take about 45 s, 10,000 took 145 s. At 1 % host -> device the firmware falls into
+# a retransmission backlog and a command goes unanswered (docs/cli.md, "Known limits"), so
+# TSACTL_SIM_FAULT_RATE=0.01 is the figure still to reach.
 SIM_RATE = float(os.environ.get("TSACTL_SIM_FAULT_RATE", "0.003"))
 pytestmark = pytest.mark.sim
 
@@ -40,7 +43,8 @@ def _connect(sim: SimulatedBoard, rates: FaultRates) -> tuple[Board, FaultyTrans
 
 
 def test_commands_through_faults_to_the_firmware():
-    with SimulatedBoard(elf=ELF) as sim:
+    wall0 = time.monotonic()
+    with SimulatedBoard(elf=ELF, truth=False) as sim:
         board, ft = _connect(sim, FaultRates.uniform(SIM_RATE, delay_s=0.002))
         dup0 = board.status()["duplicates"]
         sid = p.msg_id("set_setpoint")
@@ -55,6 +59,11 @@ def test_commands_through_faults_to_the_firmware():
     # the last of the two commands in flight wins; the device quantises setpoints to encoder counts
     assert st["setpoint_turns"][0] == pytest.approx((COUNT - 1) / COUNT, abs=1 / COUNT + 1 / 2500)
     assert min(ft.tx_faults.dropped, ft.tx_faults.corrupted, ft.tx_faults.duplicated, ft.tx_faults.delayed) > 0
+    assert min(ft.rx_faults.dropped, ft.rx_faults.corrupted, ft.rx_faults.duplicated, ft.rx_faults.delayed) > 0
+    s = board.link.stats
+    print(f"\n{COUNT} commands at {SIM_RATE:.1%} faults each way through the simulated firmware: "
+          f"{time.monotonic() - wall0:.1f} s wall, {s.retransmissions} retransmissions, "
+          f"{st['duplicates'] - dup0} duplicates recognised by the device")
 
 
 def test_stream_through_faults_plays_every_row_once():
