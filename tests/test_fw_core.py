@@ -51,6 +51,7 @@ def test_core_build_boots_answers_and_refuses_models() -> None:
         assert hello.name == "hello"
         h = hello.fields()
         assert h["protocol_version"] == p.lib.TSA_PROTOCOL_VERSION and h["num_channels"] == 4
+        link.wait_sim(0.02)  # at the full line rate these replies can all come before the first 8 ms tick
         s = link.status()
         assert s["tick"] > 0 and s["frames_ok"] >= 2
 
