@@ -54,9 +54,10 @@ test: setup $(TEST_DEPS)
 	@$(VPY) -m pytest -m "not unstable" $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
-# Tests marked unstable (known intermittent failures being investigated), on their own.
+# Tests marked unstable (known intermittent failures being investigated), on their own; none is a pass.
 test-unstable: setup $(TEST_DEPS)
-	@$(VPY) -m pytest -m unstable $(PYTEST_ARGS)
+	@$(VPY) -m pytest -m unstable $(PYTEST_ARGS); rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test-unstable: no test is marked unstable"; exit 0; fi; exit $$rc
 
 demo: setup $(DEMO_DEPS)
 	@$(VENV)/bin/tsactl demo

@@ -8,6 +8,7 @@ Every subcommand runs on a board (``--port``) or on a simulated board it starts 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import json
 import time
@@ -374,7 +375,8 @@ def tcs_e2e_cmd(out_dir: Path, rate_rev_s: float, low_turns: float, high_turns: 
 def finger_e2e_cmd(out_dir: Path, levels: int, as_json: bool, **kw: Any) -> None:
     """Ch. 3.5.1 on a board, from the untouched finger: identification on the 2-rev steps 0 -> 25 -> 0
     (expanded Preisach m = 1 and conventional m = 0, L = 15), validation on triangles of falling
-    amplitude, inverse-compensated tracking of four angle triangles (host-side exact inverse).
+    amplitude, inverse-compensated tracking of four angle triangles (the device's exact inverse; expanded,
+    conventional and no hysteresis model side by side).
     The angle is the firmware's ADC0 reading in telemetry (sensor_adc0*, deg)."""
     from tsactl.experiments import finger_e2e, finger_e2e_table  # noqa: PLC0415
 
@@ -385,6 +387,7 @@ def finger_e2e_cmd(out_dir: Path, levels: int, as_json: bool, **kw: Any) -> None
     if as_json:
         click.echo(json.dumps({"identification_rms_deg": r.identification_rms_deg, "validation_rms_deg": r.validation_rms_deg,
                                "tracking_rms_deg": r.tracking_rms_deg, "tracking_unreachable": r.tracking_unreachable,
+                               "tracking": {k: dataclasses.asdict(v) for k, v in r.tracking.items()},
                                "levels": r.levels, "logs": {k: str(v) for k, v in r.logs.items()}}, indent=1))
         return
     click.echo(f"finger (ch. 3.5.1) on the {where}: L = {r.levels}, plane [0, 26] turns")
