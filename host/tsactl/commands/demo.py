@@ -12,8 +12,8 @@ from tsactl.commands._link_options import handle_errors
 
 #: Simulated seconds per wall second. Unthrottled, the simulator runs 5-7x real time and a
 #: Python host on a busy machine falls behind its 8 ms rows (underruns); capped here it keeps up
-#: and the demo's 260 simulated seconds still take about a minute and a half (docs/cli.md).
-DEMO_SPEED = 3.0
+#: and the demo's 265 simulated seconds take about 85 s of wall time (docs/cli.md).
+DEMO_SPEED = 4.0
 #: The simulator pauses when the host sent nothing for this long (simulated seconds), a sixth of
 #: the device's 63-row ring at the demo's 8 ms tick: a host process that the OS deschedules for a
 #: while then costs wall time instead of underruns (the pauses are reported).
