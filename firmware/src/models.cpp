@@ -117,7 +117,10 @@ static tsa_status_t commit_preisach(uint8_t channel, uint16_t size, uint8_t *che
         *check = TSA_MODEL_CHECK_CONTENT;
         return st;
     }
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { hyst.status = MODEL_SWAPPING; }
+    // A first model stays "none" while copied: "swapping" would let telemetry report the
+    // zero-initialised predicted output as a model value (an intermittent 2.0 deg mismatch in
+    // tests/test_fw_models.py when a telemetry tick fell into the copy).
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { if (hyst.status != MODEL_NONE) hyst.status = MODEL_SWAPPING; }
     memcpy(hyst_table_bytes, fresh, PREISACH_TABLE_HEADER + 4u * cells);
     tsa_preisach_state_init(&hyst_state, hyst_table());
     float out = 0.0f;
