@@ -503,7 +503,7 @@ def test_fixed_lookup_gives_the_same_turns_for_any_hint():
     _, lut = lut_for(s, 80)
     _, fixed = fixed_for(lut)
     rng = np.random.default_rng(1)
-    units = rng.integers(0, lib.TSA_COIL_FIXED_UNITS_FULL + 1, 300)
+    units = rng.integers(0, fixed.contraction[lut.n_points - 1] + 1, 300)
     seg, tq = ffi.new("uint8_t *"), ffi.new("int32_t *")
     ref = []
     for u in units:
@@ -516,6 +516,7 @@ def test_fixed_lookup_gives_the_same_turns_for_any_hint():
             seg[0] = hint
             assert lib.tsa_coil_lut_fixed_turns(fixed, int(u), seg, tq) == lib.TSA_OK
             assert tq[0] == r
+    assert lib.tsa_coil_lut_fixed_turns(fixed, fixed.contraction[lut.n_points - 1] + 1, seg, tq) == lib.TSA_ERR_RANGE
     assert lib.tsa_coil_lut_fixed_turns(fixed, lib.TSA_COIL_FIXED_UNITS_FULL + 1, seg, tq) == lib.TSA_ERR_RANGE
     assert lib.tsa_coil_lut_fixed_turns(fixed, 0, ffi.NULL, tq) == lib.TSA_ERR_NULL
     # the ends of the table are its end turns
@@ -529,13 +530,30 @@ def test_fixed_units_are_the_contraction_above_the_first_breakpoint():
     _, lut = lut_for(s, 60)
     _, fixed = fixed_for(lut)
     c0, c1 = float(lut.contraction_m[0]), float(lut.contraction_m[lut.n_points - 1])
-    full = lib.TSA_COIL_FIXED_UNITS_FULL
-    for c in np.linspace(c0, c1, 500):
+    # the unit is the power of two putting the stroke in (2^23, 2^24] units
+    unit = float(fixed.contraction_unit_m)
+    assert np.log2(unit) == np.round(np.log2(unit))
+    assert 2**23 < (c1 - c0) / unit <= lib.TSA_COIL_FIXED_UNITS_FULL
+    rng = np.random.default_rng(5)
+    # a sweep, uniform draws, and every scale down to subnormals (the exponent's shift paths)
+    tiny = c0 + (c1 - c0) * 10.0 ** rng.uniform(-44, 0, 3000)
+    cs = np.concatenate([np.linspace(c0, c1, 500), rng.uniform(c0, c1, 3000), tiny]).astype(np.float32)
+    cs = cs[(cs >= np.float32(c0)) & (cs <= np.float32(c1))]
+    for c in cs:
         st, u = fixed_units(fixed, c)
         assert st == lib.TSA_OK
-        ref = (float(np.float32(c)) - c0) / (c1 - c0) * full
-        assert abs(u - ref) <= 0.5 + 2e-7 * full  # rounding, plus float32 arithmetic near 2^24
+        ref = (float(np.float32(c)) - c0) / unit  # float64: exact for these float32 values
+        assert abs(u - ref) <= 0.5 + 2.0**-lib.TSA_COIL_FIXED_FINE_BITS
+    full = fixed.contraction[lut.n_points - 1]
+    assert abs(full - (c1 - c0) / unit) <= 0.5 + 2.0**-lib.TSA_COIL_FIXED_FINE_BITS
     assert fixed_units(fixed, c1)[1] == full and fixed_units(fixed, c0)[1] == 0
+    assert fixed_units(fixed, -0.0 if c0 == 0.0 else c0) == (lib.TSA_OK, 0)
+    # one float32 step outside either end is outside
+    assert fixed_units(fixed, float(np.nextafter(np.float32(c1), np.float32(1.0))))[0] == lib.TSA_ERR_RANGE
+    if c0 > 0.0:
+        assert fixed_units(fixed, float(np.nextafter(np.float32(c0), np.float32(0.0))))[0] == lib.TSA_ERR_RANGE
+    assert fixed_units(fixed, -1e-30)[0] == lib.TSA_ERR_RANGE
+    assert fixed_units(fixed, float("-inf"))[0] == lib.TSA_ERR_NAN
     assert fixed_units(fixed, c0 - 1e-3)[0] == lib.TSA_ERR_RANGE
     assert fixed_units(fixed, c1 * 1.001 + 1e-6)[0] == lib.TSA_ERR_RANGE
     assert fixed_units(fixed, float("nan"))[0] == lib.TSA_ERR_NAN
@@ -563,7 +581,7 @@ def _hand_table(contraction, turns):
 
 
 def test_fixed_init_rejects_what_it_cannot_hold():
-    # a breakpoint within a unit ((C_last - C_0) / 2^24 = 6e-8 m here) of the first
+    # a breakpoint within a unit (2^-24 m = 6e-8 m here) of the first
     assert fixed_for(_hand_table([0.0, 1e-9, 1.0], [0.0, 0.5, 1.0]))[0] == lib.TSA_ERR_FORMAT
     # a segment too steep for the 2^30 slope: 100 turns over 168 units (2^14 steps of 1/65536
     # turn a unit at most)
@@ -585,5 +603,22 @@ def test_fixed_init_rejects_what_it_cannot_hold():
 
 
 def test_fixed_table_fits_the_device_budget():
-    # breakpoints, turns and slopes (4 bytes each) and a shift byte per point, plus a 20-byte header
-    assert ffi.sizeof("tsa_coil_lut_fixed_t") == 20 + 13 * lib.TSA_COIL_LUT_MAX_POINTS
+    # breakpoints, turns and slopes (4 bytes each) and a shift byte per point, plus a 28-byte header
+    assert ffi.sizeof("tsa_coil_lut_fixed_t") == 28 + 13 * lib.TSA_COIL_LUT_MAX_POINTS
+
+
+def test_fixed_units_of_a_short_stroke_far_from_zero():
+    """C_first many strokes above zero: the fine values wrap modulo 2^32, their difference not."""
+    lut = _hand_table([0.5, 0.52, 0.54], [3.0, 4.0, 5.0])
+    st, fixed = fixed_for(lut)
+    assert st == lib.TSA_OK
+    c0, c1 = float(lut.contraction_m[0]), float(lut.contraction_m[2])
+    unit = float(fixed.contraction_unit_m)
+    assert 2**23 < (c1 - c0) / unit <= lib.TSA_COIL_FIXED_UNITS_FULL
+    cs = np.random.default_rng(9).uniform(c0, c1, 2000).astype(np.float32)
+    for c in cs[(cs >= np.float32(c0)) & (cs <= np.float32(c1))]:
+        st, u = fixed_units(fixed, c)
+        assert st == lib.TSA_OK
+        assert abs(u - (float(c) - c0) / unit) <= 0.5 + 2.0**-lib.TSA_COIL_FIXED_FINE_BITS
+    assert fixed_units(fixed, 0.25)[0] == lib.TSA_ERR_RANGE and fixed_units(fixed, 0.0)[0] == lib.TSA_ERR_RANGE
+    assert fixed_units(fixed, 0.55)[0] == lib.TSA_ERR_RANGE

@@ -30,7 +30,8 @@ _AVR_MAIN = r"""
 /* Times one lookup call: GPIOR0 = 1 just before the call, 2 just after. MODE 0:
  * tsa_coil_lut_turns, 1: tsa_coil_lut_turns_from (hint), 2: tsa_coil_lut_fixed_turns (hint; the
  * contraction converted to units before the mark, as the firmware does once per setpoint),
- * 3: that conversion, tsa_coil_lut_fixed_units. */
+ * 3: that conversion, tsa_coil_lut_fixed_units, 4: conversion + fixed lookup (the device path
+ * when every tick brings a new desired contraction). */
 #include <avr/io.h>
 #include <avr/sleep.h>
 #include <avr/interrupt.h>
@@ -76,9 +77,16 @@ int main(void)
         GPIOR0 = 1;
         st = tsa_coil_lut_fixed_turns(&fixed, u, &hint, &tq);
         GPIOR0 = 2;
+#elif MODE == 3
+        GPIOR0 = 1;
+        st = tsa_coil_lut_fixed_units(&fixed, c, &u);
+        GPIOR0 = 2;
 #else
         GPIOR0 = 1;
         st = tsa_coil_lut_fixed_units(&fixed, c, &u);
+        if (st == TSA_OK) {
+            st = tsa_coil_lut_fixed_turns(&fixed, u, &hint, &tq);
+        }
         GPIOR0 = 2;
 #endif
         isink = tq + (int32_t)u + st;
@@ -160,18 +168,19 @@ def _run(cmd: list[str]) -> str:
     return res.stdout
 
 
-MODES = {"search": 0, "hint": 1, "fixed": 2, "fixed_units": 3}
+MODES = {"search": 0, "hint": 1, "fixed": 2, "fixed_units": 3, "fixed_path": 4}
 MODE_LABELS = {"search": "tsa_coil_lut_turns", "hint": "tsa_coil_lut_turns_from (hint)",
                "fixed": "tsa_coil_lut_fixed_turns (hint, integer: the firmware's tick)",
-               "fixed_units": "tsa_coil_lut_fixed_units (once per setpoint)"}
+               "fixed_units": "tsa_coil_lut_fixed_units (integer conversion)",
+               "fixed_path": "conversion + lookup (units then fixed turns: the device path)"}
 
 
 def device_lookup_cycles(n_coils: int, lookups: int = LOOKUPS_PER_RUN, hinted: bool = False,
                          mode: str | None = None) -> dict[str, float]:
     """Mean, min and max cycles of one lookup on the simulated ATmega2560 (call overhead included)
     over a sweep of the table; mode (MODES; default "hint" if hinted else "search"): the float
-    lookup without or with the previous segment as hint, the fixed-point lookup (hint) or the
-    conversion of a contraction to its units."""
+    lookup without or with the previous segment as hint, the fixed-point lookup (hint), the
+    conversion of a contraction to its units, or both (a new desired value every tick)."""
     mode = mode or ("hint" if hinted else "search")
     if mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")

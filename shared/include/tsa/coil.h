@@ -145,20 +145,24 @@ tsa_status_t tsa_coil_lut_turns_from(const tsa_coil_lut_t *lut, float contractio
                                      float *turns);
 
 /* Fixed-point form of a lookup table, for the device's control tick (docs/tcs.md, section 2,
- * "integer lookup"): the desired contraction converted once per setpoint to integer units of
- * (C_last - C_first) / 2^24 above the first breakpoint (tsa_coil_lut_fixed_units), then an
- * integer search and one 32 x 16-bit product per tick, turns out in 1/65536 turn. */
-#define TSA_COIL_FIXED_UNITS_FULL 16777216UL /* 2^24 contraction units over the table */
+ * "integer lookup"): the desired contraction converted to integer units of 2^-P m above the
+ * first breakpoint (P the largest with (C_last - C_first) 2^P <= 2^24) by integer arithmetic on
+ * the float's bits (tsa_coil_lut_fixed_units), then an integer search and one 32 x 16-bit product,
+ * turns out in 1/65536 turn. */
+#define TSA_COIL_FIXED_UNITS_FULL 16777216UL /* 2^24: no breakpoint beyond this many units */
 #define TSA_COIL_FIXED_TURNS_ONE 65536L      /* turns_q16 per turn */
+#define TSA_COIL_FIXED_FINE_BITS 6           /* the conversion's extra bits below a unit */
 
 typedef struct {
     uint8_t n_points;                /* as the float table */
-    uint8_t reserved[3];
+    int8_t fine_shift;               /* P + TSA_COIL_FIXED_FINE_BITS (the float-to-integer scale) */
+    uint8_t reserved[2];
     float contraction_first_m;       /* C_first: unit 0 */
-    float contraction_unit_m;        /* one contraction unit, (C_last - C_first) / 2^24 */
-    float units_per_m;               /* 1 / contraction_unit_m (a multiply per conversion) */
+    float contraction_unit_m;        /* one contraction unit, 2^-P m */
+    uint32_t first_fine;             /* C_first in 2^-(P + fine bits) m, modulo 2^32 */
+    uint32_t key_first, key_last;    /* the bits of C_first, C_last (>= 0: they order as integers) */
     float quantisation_turns;        /* bound on |fixed lookup - float lookup| (turns) */
-    uint32_t contraction[96];        /* breakpoints in units, strictly increasing, 0 .. 2^24 */
+    uint32_t contraction[96];        /* breakpoints in units, strictly increasing, 0 .. <= 2^24 */
     int32_t turns_q16[96];           /* turns at the breakpoints, 1/65536 turn */
     /* Segment k: turns_q16 = turns_q16[k] + slope[k] ((u - contraction[k]) >> shift[k]) / 2^16,
      * the shift making the segment's width < 2^16 (slope < 2^30). Last entries unused (0). */
@@ -170,8 +174,8 @@ typedef struct {
  * one unit, TSA_ERR_RANGE when a turn value (|turns| < 32767) or a segment's slope does not fit.
  * Validates before it writes: on any error *fixed is unchanged. */
 tsa_status_t tsa_coil_lut_fixed_init(tsa_coil_lut_fixed_t *fixed, const tsa_coil_lut_t *lut);
-/* A contraction in the fixed table's units (rounded; the setpoint side, once per value):
- * TSA_ERR_NAN for NaN/inf, TSA_ERR_RANGE outside [C_first, C_last] as tsa_coil_lut_turns. */
+/* A contraction in the fixed table's units (rounded, within 0.5 + 2^-6 unit of exact; integer
+ * only): TSA_ERR_NAN for NaN/inf, TSA_ERR_RANGE outside [C_first, C_last] as tsa_coil_lut_turns. */
 tsa_status_t tsa_coil_lut_fixed_units(const tsa_coil_lut_fixed_t *fixed, float contraction_m, uint32_t *units);
 /* Turns (1/65536 turn) for a contraction in units, with the caller's segment hint as
  * tsa_coil_lut_turns_from (start it at 0): TSA_ERR_RANGE beyond the table (units > 2^24 or
