@@ -104,6 +104,8 @@ int main(void)
                     uint32_t units = 0;
                     EXPECT(a == TSA_ERR_RANGE && out == SENTINEL);
                     EXPECT(tsa_coil_lut_fixed_units(&fixed, c, &units) == TSA_ERR_RANGE);
+                    int32_t tq_at = 0;
+                    EXPECT(tsa_coil_lut_fixed_turns_at(&fixed, c, &fseg, &tq_at, &units) == TSA_ERR_RANGE);
                 } else {
                     EXPECT(a == TSA_OK && out >= lut.turns_first && out <= lut.turns_last);
                     float hinted = SENTINEL;
@@ -114,6 +116,11 @@ int main(void)
                     EXPECT(tsa_coil_lut_fixed_units(&fixed, c, &units) == TSA_OK);
                     EXPECT(tsa_coil_lut_fixed_turns(&fixed, units, &fseg, &tq) == TSA_OK);
                     EXPECT(fabsf((float)tq / 65536.0f - out) <= fixed.quantisation_turns + 1e-4f);
+                    int32_t tq_at = 0;
+                    uint32_t units_at = 0;
+                    uint8_t seg_at = fseg;
+                    EXPECT(tsa_coil_lut_fixed_turns_at(&fixed, c, &seg_at, &tq_at, &units_at) == TSA_OK);
+                    EXPECT(tq_at == tq && units_at == units && seg_at == fseg);
                 }
             }
             out = SENTINEL;

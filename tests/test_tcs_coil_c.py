@@ -622,3 +622,26 @@ def test_fixed_units_of_a_short_stroke_far_from_zero():
         assert abs(u - (float(c) - c0) / unit) <= 0.5 + 2.0**-lib.TSA_COIL_FIXED_FINE_BITS
     assert fixed_units(fixed, 0.25)[0] == lib.TSA_ERR_RANGE and fixed_units(fixed, 0.0)[0] == lib.TSA_ERR_RANGE
     assert fixed_units(fixed, 0.55)[0] == lib.TSA_ERR_RANGE
+
+
+def test_fixed_turns_at_is_the_conversion_then_the_lookup():
+    _, s = stroke_for(three_models(16)[2])
+    _, lut = lut_for(s, lib.TSA_COIL_LUT_MAX_POINTS)
+    _, fixed = fixed_for(lut)
+    c0, c1 = float(lut.contraction_m[0]), float(lut.contraction_m[lut.n_points - 1])
+    cs = np.random.default_rng(3).uniform(c0 - 0.01, c1 + 0.01, 2000).astype(np.float32)
+    cs = np.concatenate([cs, np.float32([c0, c1, -0.0, np.nan, np.inf, -np.inf, -1.0])])
+    seg_a, seg_b = ffi.new("uint8_t *"), ffi.new("uint8_t *")
+    tq_a, tq_b = ffi.new("int32_t *"), ffi.new("int32_t *")
+    u_b = ffi.new("uint32_t *")
+    for c in cs:
+        st_u, u = fixed_units(fixed, float(c))
+        st_a = st_u if st_u != lib.TSA_OK else lib.tsa_coil_lut_fixed_turns(fixed, u, seg_a, tq_a)
+        st_b = lib.tsa_coil_lut_fixed_turns_at(fixed, float(c), seg_b, tq_b, u_b)
+        assert st_b == st_a
+        if st_a == lib.TSA_OK:
+            assert (u_b[0], seg_b[0], tq_b[0]) == (u, seg_a[0], tq_a[0])
+    assert fixed_units(fixed, -0.0) == (lib.TSA_OK, 0) if c0 == 0.0 else True
+    assert lib.tsa_coil_lut_fixed_turns_at(fixed, c0, seg_b, tq_b, ffi.NULL) == lib.TSA_ERR_NULL
+    blank = ffi.new("tsa_coil_lut_fixed_t *")
+    assert lib.tsa_coil_lut_fixed_turns_at(blank, c0, seg_b, tq_b, u_b) == lib.TSA_ERR_STATE

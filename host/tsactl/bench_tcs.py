@@ -31,7 +31,7 @@ _AVR_MAIN = r"""
  * tsa_coil_lut_turns, 1: tsa_coil_lut_turns_from (hint), 2: tsa_coil_lut_fixed_turns (hint; the
  * contraction converted to units before the mark, as the firmware does once per setpoint),
  * 3: that conversion, tsa_coil_lut_fixed_units, 4: conversion + fixed lookup (the device path
- * when every tick brings a new desired contraction). */
+ * when every tick brings a new desired contraction), 5: both in one call, tsa_coil_lut_fixed_turns_at. */
 #include <avr/io.h>
 #include <avr/sleep.h>
 #include <avr/interrupt.h>
@@ -81,12 +81,16 @@ int main(void)
         GPIOR0 = 1;
         st = tsa_coil_lut_fixed_units(&fixed, c, &u);
         GPIOR0 = 2;
-#else
+#elif MODE == 4
         GPIOR0 = 1;
         st = tsa_coil_lut_fixed_units(&fixed, c, &u);
         if (st == TSA_OK) {
             st = tsa_coil_lut_fixed_turns(&fixed, u, &hint, &tq);
         }
+        GPIOR0 = 2;
+#else
+        GPIOR0 = 1;
+        st = tsa_coil_lut_fixed_turns_at(&fixed, c, &hint, &tq, &u);
         GPIOR0 = 2;
 #endif
         isink = tq + (int32_t)u + st;
@@ -168,11 +172,12 @@ def _run(cmd: list[str]) -> str:
     return res.stdout
 
 
-MODES = {"search": 0, "hint": 1, "fixed": 2, "fixed_units": 3, "fixed_path": 4}
+MODES = {"search": 0, "hint": 1, "fixed": 2, "fixed_units": 3, "fixed_path": 4, "fixed_at": 5}
 MODE_LABELS = {"search": "tsa_coil_lut_turns", "hint": "tsa_coil_lut_turns_from (hint)",
                "fixed": "tsa_coil_lut_fixed_turns (hint, integer: the firmware's tick)",
                "fixed_units": "tsa_coil_lut_fixed_units (integer conversion)",
-               "fixed_path": "conversion + lookup (units then fixed turns: the device path)"}
+               "fixed_path": "conversion + lookup (units then fixed turns: the device path)",
+               "fixed_at": "tsa_coil_lut_fixed_turns_at (conversion + lookup in one call)"}
 
 
 def device_lookup_cycles(n_coils: int, lookups: int = LOOKUPS_PER_RUN, hinted: bool = False,

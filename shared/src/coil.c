@@ -906,6 +906,9 @@ tsa_status_t tsa_coil_lut_turns(const tsa_coil_lut_t *lut, float contraction_m, 
 /* (u f + 2^15) / 2^16 for 0 <= u < 2^30, f 16-bit: on the AVR seven 8 x 8-bit hardware
  * multiplies (a 16 x 16-bit product is a ~25-cycle library call); elsewhere the same bits from
  * two 16 x 16-bit products. */
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
 static inline uint32_t coil_mulhi(uint32_t u, uint16_t f)
 {
 #if defined(__AVR__) && defined(__GNUC__)
@@ -961,6 +964,9 @@ static inline uint32_t coil_mulhi(uint32_t u, uint16_t f)
 
 /* x << k for x < 2^24 and k < 8 (no overflow): at most four bit steps, a variable shift being a
  * bit-per-iteration loop on the AVR; k >= 4 goes up a byte (a register move) and back down. */
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
 static inline uint32_t coil_fixed_up(uint32_t x, uint8_t k)
 {
     if (k >= 4u) {
@@ -1013,7 +1019,7 @@ static inline uint32_t coil_fixed_fine(uint32_t bits, int8_t fine_shift)
     /* right by r = -s - 1 (all but the last bit), then round on the last: r = 8 q - (8 - k)
      * as up by (8 - k) & 7 then down by whole bytes */
     uint8_t r = (uint8_t)(-s - 1); /* 0 .. 24 */
-    uint8_t bytes = (uint8_t)((r + 7u) >> 3);
+    uint8_t bytes = (uint8_t)((uint8_t)(r + 7u) >> 3);
     x = coil_fixed_up(x, (uint8_t)((8u - (r & 7u)) & 7u));
     if (bytes & 1u) {
         x >>= 8;
@@ -1153,6 +1159,29 @@ tsa_status_t tsa_coil_lut_fixed_init(tsa_coil_lut_fixed_t *fixed, const tsa_coil
     return st == TSA_OK ? coil_fixed_pass(fixed, lut, fine_shift, 1) : st;
 }
 
+/* The conversion for a table with valid sizes (the callers check them). */
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
+static inline tsa_status_t coil_fixed_convert(const tsa_coil_lut_fixed_t *fixed, float contraction_m,
+                                              uint32_t *units)
+{
+    uint32_t bits = coil_bits(contraction_m);
+    /* Non-negative floats order as their bits; negative ones (sign bit set), NaN and inf exceed
+     * key_last (a finite table), so one range test on the common path, the rest after it. */
+    if (bits < fixed->key_first || bits > fixed->key_last) {
+        if (((uint16_t)(bits >> 16) & 0x7F80u) == 0x7F80u) {
+            return TSA_ERR_NAN;
+        }
+        if (bits != 0x80000000UL || fixed->key_first != 0) {
+            return TSA_ERR_RANGE;
+        }
+        bits = 0; /* -0 is 0, in the table when C_first is 0 */
+    }
+    *units = coil_fixed_to_units(coil_fixed_fine(bits, fixed->fine_shift), fixed->first_fine);
+    return TSA_OK;
+}
+
 tsa_status_t tsa_coil_lut_fixed_units(const tsa_coil_lut_fixed_t *fixed, float contraction_m, uint32_t *units)
 {
     if (fixed == NULL || units == NULL) {
@@ -1161,19 +1190,7 @@ tsa_status_t tsa_coil_lut_fixed_units(const tsa_coil_lut_fixed_t *fixed, float c
     if ((uint8_t)(fixed->n_points - 2u) > TSA_COIL_LUT_MAX_POINTS - 2u) {
         return TSA_ERR_STATE;
     }
-    uint32_t bits = coil_bits(contraction_m);
-    if (((uint16_t)(bits >> 16) & 0x7F80u) == 0x7F80u) {
-        return TSA_ERR_NAN;
-    }
-    if (bits == 0x80000000UL) {
-        bits = 0; /* -0 is 0 */
-    }
-    /* Non-negative floats order as their bits; negative ones (sign bit set) exceed key_last. */
-    if (bits < fixed->key_first || bits > fixed->key_last) {
-        return TSA_ERR_RANGE;
-    }
-    *units = coil_fixed_to_units(coil_fixed_fine(bits, fixed->fine_shift), fixed->first_fine);
-    return TSA_OK;
+    return coil_fixed_convert(fixed, contraction_m, units);
 }
 
 /* Segment of u outside the hint's segment and its successor: binary search (out of line: few
@@ -1198,16 +1215,14 @@ static uint8_t coil_fixed_search(const uint32_t *bp, uint32_t u, uint8_t n)
     return lo;
 }
 
-tsa_status_t tsa_coil_lut_fixed_turns(const tsa_coil_lut_fixed_t *fixed, uint32_t units, uint8_t *segment,
-                                      int32_t *turns_q16)
+/* The lookup for a table with valid sizes (the callers check them). */
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
+static inline tsa_status_t coil_fixed_lookup(const tsa_coil_lut_fixed_t *fixed, uint32_t units, uint8_t *segment,
+                                             int32_t *turns_q16)
 {
-    if (fixed == NULL || segment == NULL || turns_q16 == NULL) {
-        return TSA_ERR_NULL;
-    }
     uint8_t n = fixed->n_points;
-    if ((uint8_t)(n - 2u) > TSA_COIL_LUT_MAX_POINTS - 2u) {
-        return TSA_ERR_STATE;
-    }
     uint8_t k = *segment;
     uint8_t found = 0;
     if (k + 1u < n) { /* the hint's segment, or its successor (a sweep crossing a breakpoint) */
@@ -1231,4 +1246,29 @@ tsa_status_t tsa_coil_lut_fixed_turns(const tsa_coil_lut_fixed_t *fixed, uint32_
     uint16_t d = (uint16_t)((units - fixed->contraction[k]) >> fixed->shift[k]);
     *turns_q16 = fixed->turns_q16[k] + (int32_t)coil_mulhi((uint32_t)fixed->slope[k], d);
     return TSA_OK;
+}
+
+tsa_status_t tsa_coil_lut_fixed_turns(const tsa_coil_lut_fixed_t *fixed, uint32_t units, uint8_t *segment,
+                                      int32_t *turns_q16)
+{
+    if (fixed == NULL || segment == NULL || turns_q16 == NULL) {
+        return TSA_ERR_NULL;
+    }
+    if ((uint8_t)(fixed->n_points - 2u) > TSA_COIL_LUT_MAX_POINTS - 2u) {
+        return TSA_ERR_STATE;
+    }
+    return coil_fixed_lookup(fixed, units, segment, turns_q16);
+}
+
+tsa_status_t tsa_coil_lut_fixed_turns_at(const tsa_coil_lut_fixed_t *fixed, float contraction_m, uint8_t *segment,
+                                         int32_t *turns_q16, uint32_t *units)
+{
+    if (fixed == NULL || segment == NULL || turns_q16 == NULL || units == NULL) {
+        return TSA_ERR_NULL;
+    }
+    if ((uint8_t)(fixed->n_points - 2u) > TSA_COIL_LUT_MAX_POINTS - 2u) {
+        return TSA_ERR_STATE;
+    }
+    tsa_status_t st = coil_fixed_convert(fixed, contraction_m, units);
+    return st == TSA_OK ? coil_fixed_lookup(fixed, *units, segment, turns_q16) : st;
 }

@@ -182,6 +182,11 @@ tsa_status_t tsa_coil_lut_fixed_units(const tsa_coil_lut_fixed_t *fixed, float c
  * outside the breakpoints), TSA_ERR_STATE for a table with bad sizes. Integer only. */
 tsa_status_t tsa_coil_lut_fixed_turns(const tsa_coil_lut_fixed_t *fixed, uint32_t units, uint8_t *segment,
                                       int32_t *turns_q16);
+/* Both in one call (a new desired contraction every tick): tsa_coil_lut_fixed_units then
+ * tsa_coil_lut_fixed_turns, the same results and statuses; *units is the conversion (for a
+ * caller caching it; written on TSA_OK and when only the lookup failed). */
+tsa_status_t tsa_coil_lut_fixed_turns_at(const tsa_coil_lut_fixed_t *fixed, float contraction_m, uint8_t *segment,
+                                         int32_t *turns_q16, uint32_t *units);
 
 #ifdef __cplusplus
 }
