@@ -151,7 +151,7 @@ def test_core_build_leaves_the_model_storage_out() -> None:
             pytest.fail(f"run `make {target}` first")
         out = subprocess.run(["avr-nm", "-C", "-S", str(elf)], capture_output=True, text=True, check=True).stdout
         syms[target] = {line.split(maxsplit=3)[-1] for line in out.splitlines() if len(line.split(maxsplit=3)) == 4}
-    model_buffers = {"(anonymous namespace)::staging", "(anonymous namespace)::tcs_lut",
+    model_buffers = {"(anonymous namespace)::staging", "(anonymous namespace)::tcs_fixed",
                      "(anonymous namespace)::hyst_table_bytes"}
     assert model_buffers <= syms["firmware"]
     assert not model_buffers & syms["firmware-core"]

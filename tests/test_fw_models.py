@@ -6,7 +6,8 @@ References, independent of the firmware: the finger plant's ground truth (`board
 angle_deg) with a Preisach model built here from the plant's density formula (docs/simulator.md,
 finger plant, rebuilt in numpy at the plant's L = 12, m = 1), the host build of the same shared
 C operator (`tsactl.preisach.PreisachOperator`) fed with the turn sequence the device reports,
-and the host lookup (`tsa_coil_lut_turns`) of the same table."""
+and the host lookup (`tsa_coil_lut_turns`) of the same table (the device runs the integer form,
+within its quantisation bound of it)."""
 
 from __future__ import annotations
 
@@ -201,6 +202,14 @@ def tcs_lut(points: int = 96, start_turns: float = 25.0):
     return lut
 
 
+def quantisation_turns(lut) -> float:
+    """The device's integer lookup differs from the host float lookup by at most this (turns):
+    the bound tsa_coil_lut_fixed_init computes for the same table (docs/tcs.md)."""
+    fixed = ffi.new("tsa_coil_lut_fixed_t *")
+    assert lib.tsa_coil_lut_fixed_init(fixed, lut) == lib.TSA_OK
+    return float(fixed.quantisation_turns)
+
+
 def host_turns(lut, c: float) -> float | None:
     out = ffi.new("float *")
     st = lib.tsa_coil_lut_turns(lut, c, out)
@@ -246,8 +255,9 @@ def test_tcs_space_maps_contraction_through_the_uploaded_table() -> None:
             assert t["setpoint_turns"][TCS] == prev_target
             continue
         assert not t["faults"][TCS] & F["model"]
-        want = min(round(ref * CPR), round(max_turns * CPR)) / CPR
-        assert t["setpoint_turns"][TCS] == pytest.approx(want, abs=0.51 / CPR), (c, ref)
+        # the device's integer lookup rounded to counts: within half a count + its quantisation
+        want = min(ref, round(max_turns * CPR) / CPR)
+        assert abs(t["setpoint_turns"][TCS] - want) <= (0.51 + quantisation_turns(lut) * CPR) / CPR, (c, ref)
         assert bool(t["faults"][TCS] & F["sp_clamped"]) == (ref > max_turns)
         prev_target = t["setpoint_turns"][TCS]
     assert any(host_turns(lut, c) is not None and host_turns(lut, c) > max_turns for c, _ in results)
@@ -404,7 +414,7 @@ def test_mixed_stream_turns_hysteretic_and_tcs_columns_match_the_host_models() -
         checked += 1
     assert checked > 0.9 * n and inverses > 0.9 * n, (checked, inverses, n)
     assert hyst_err <= tol_counts, (hyst_err, lost)  # the device's exact inverse = the host's, to one count
-    assert tcs_err <= 0.51, tcs_err
+    assert tcs_err <= 0.51 + quantisation_turns(lut) * CPR, tcs_err  # rounding + the integer lookup
     assert not np.any(faults[:, [FINGER, TCS]] & F["model"])
     # the finger followed the desired angles (its sensor) and holds the last one (ground truth)
     in_stream = np.isin(sp[:, 1], row_counts[:-1])

@@ -3,7 +3,8 @@
 // tick), and the chunked model upload (MODEL_CHUNK / MODEL_COMMIT) into one shared staging area.
 // RAM (docs/firmware.md): staging 1176 B (= one tsa_coil_lut_t), Preisach table at L <= 15
 // 660 B (its 180-byte header and 120 4-byte Everett entries), Preisach state 500 B, TCS table
-// 1176 B (models.cpp static_asserts these figures against sizeof / offsetof).
+// 1276 B (its integer form, tsa_coil_lut_fixed_t, built at commit from the staged float table;
+// models.cpp static_asserts these figures against sizeof / offsetof).
 //
 // Threads: the upload and set_desired run in the main loop; tick_* run in the control tick. The
 // tick never sees a half-copied model: a commit marks the model "swapping" (the tick holds the

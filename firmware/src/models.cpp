@@ -33,7 +33,8 @@ static_assert(PREISACH_PARAMS_HEADER == 16, "wire layout of the staged Preisach 
 // The RAM figures of models.h's header comment.
 static_assert(PREISACH_TABLE_BYTES == 660 && PREISACH_TABLE_HEADER == 180, "models.h: Preisach table 660 B");
 static_assert(sizeof(tsa_preisach_state_t) == 500, "models.h: Preisach state 500 B");
-static_assert(sizeof(tsa_coil_lut_t) == 1176, "models.h: TCS table 1176 B");
+static_assert(sizeof(tsa_coil_lut_t) == 1176, "models.h: staged TCS table 1176 B");
+static_assert(sizeof(tsa_coil_lut_fixed_t) == 1276, "models.h: active TCS table (integer) 1276 B");
 
 enum : uint8_t { MODEL_NONE = 0, MODEL_READY = 1, MODEL_SWAPPING = 2 };
 
@@ -42,7 +43,7 @@ uint16_t staged_end;  // bytes staged contiguously from offset 0 since the last 
 
 uint8_t hyst_table_bytes[PREISACH_TABLE_BYTES] __attribute__((aligned(4)));
 tsa_preisach_state_t hyst_state;
-tsa_coil_lut_t tcs_lut;
+tsa_coil_lut_fixed_t tcs_fixed;  // the tick's integer form of the committed table
 
 inline tsa_preisach_table_t *hyst_table() { return reinterpret_cast<tsa_preisach_table_t *>(hyst_table_bytes); }
 
@@ -70,8 +71,11 @@ struct Tcs {
     uint8_t channel;
     uint8_t has_desired;
     uint8_t hint;
+    uint8_t units_valid;    // units is desired_m's conversion (its bits in desired_bits)
     int32_t target_counts;
     float desired_m;
+    uint32_t desired_bits;
+    uint32_t units;
 };
 Hyst hyst;
 Tcs tcs;
@@ -160,13 +164,22 @@ static tsa_status_t commit_tcs(uint8_t channel, uint16_t size, uint8_t *check)
         *check = TSA_MODEL_CHECK_CONTENT;
         return st;
     }
+    // The integer form is built in place: the tick holds while swapping. tsa_coil_lut_fixed_init
+    // validates before it writes, so a table it refuses leaves the old one, still active.
+    uint8_t before = tcs.status;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { tcs.status = MODEL_SWAPPING; }
-    memcpy(&tcs_lut, staging, sizeof(tcs_lut));
+    st = tsa_coil_lut_fixed_init(&tcs_fixed, reinterpret_cast<const tsa_coil_lut_t *>(staging));
+    if (st != TSA_OK) {
+        ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { tcs.status = before; }
+        *check = TSA_MODEL_CHECK_CONTENT;
+        return st;
+    }
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         tcs.channel = channel;
         tcs.has_desired = 0;
         tcs.hint = 0;
+        tcs.units_valid = 0;
         tcs.status = MODEL_READY;
     }
     return TSA_OK;
@@ -251,9 +264,9 @@ tsa_status_t stream_check(uint8_t c, uint8_t sp, float value)
     if (sp == TSA_SPACE_HYSTERETIC) {
         return value < hyst.out_lo || value > hyst.out_hi ? TSA_ERR_RANGE : TSA_OK;
     }
-    // The lookup's own range test, on the table the tick will use (main loop: no commit between).
-    float turns = 0.0f;
-    tsa_status_t st = tsa_coil_lut_turns(&tcs_lut, value, &turns);
+    // The conversion's own range test, on the table the tick will use (main loop: no commit between).
+    uint32_t units = 0;
+    tsa_status_t st = tsa_coil_lut_fixed_units(&tcs_fixed, value, &units);
     return st == TSA_OK ? TSA_OK : TSA_ERR_RANGE;
 }
 
@@ -404,11 +417,24 @@ bool tick_target(uint8_t c, float cpr, int32_t *target, uint8_t *faults)
             return false;
         }
         if (tcs.status == MODEL_READY) {
-            float turns = 0.0f;
+            // Integer lookup (docs/tcs.md); the conversion only when the desired value's bits
+            // changed (a streamed experiment brings a new one each tick: both in one call).
+            int32_t turns_q16 = 0;
             uint8_t hint = tcs.hint;
-            if (tsa_coil_lut_turns_from(&tcs_lut, tcs.desired_m, &hint, &turns) == TSA_OK) {
+            uint32_t bits = float_bits(tcs.desired_m);
+            tsa_status_t st;
+            if (tcs.units_valid && bits == tcs.desired_bits) {
+                st = tsa_coil_lut_fixed_turns(&tcs_fixed, tcs.units, &hint, &turns_q16);
+            } else {
+                uint32_t units = 0;
+                st = tsa_coil_lut_fixed_turns_at(&tcs_fixed, tcs.desired_m, &hint, &turns_q16, &units);
+                tcs.units_valid = st == TSA_OK;
+                tcs.desired_bits = bits;
+                tcs.units = units;
+            }
+            if (st == TSA_OK) {
                 tcs.hint = hint;
-                tcs.target_counts = lrintf(turns * cpr);
+                tcs.target_counts = lrintf((float)turns_q16 * (cpr * (1.0f / (float)TSA_COIL_FIXED_TURNS_ONE)));
             } else {
                 *faults |= TSA_FAULT_MODEL;  // outside the table: hold the last target
             }
@@ -441,7 +467,7 @@ void report(tsa_msg_models_t *out)
         telemetry_sample(&t);
         out->hyst_feeds = hyst.feeds;
         out->hyst_levels = hyst.status != MODEL_NONE ? hyst_table()->levels : 0;
-        out->tcs_points = tcs.status != MODEL_NONE ? tcs_lut.n_points : 0;
+        out->tcs_points = tcs.status != MODEL_NONE ? tcs_fixed.n_points : 0;
     }
     out->hyst_desired = t.hyst_desired;
     out->hyst_predicted = t.hyst_predicted;
