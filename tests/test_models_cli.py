@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 from click.testing import CliRunner
 
 from reference import models_ref as ref
@@ -45,15 +44,6 @@ def test_models_table_numbers_match_the_reference():
         assert float(row[5]) == float(row[0])  # beta back equals the request at the printed precision
         assert abs(float(row[6]) - float(row[1])) < 1e-3
         assert sum(float(v) != 0.0 for v in row[2:5]) <= 2
-
-
-def test_demo_prints_the_same_tables():
-    runner = CliRunner()
-    demo = runner.invoke(main, ["demo"], terminal_width=200)
-    if "Table 2.2 robot" not in demo.output:
-        pytest.skip("`tsactl demo` is now the simulated-board demo (host CLI issue)")
-    table = runner.invoke(main, ["models", "table"], terminal_width=200)
-    assert demo.exit_code == 0 and demo.output == table.output
 
 
 def test_rows_are_reusable_without_the_cli():
