@@ -616,11 +616,15 @@ static float clamp_keyed(float x, float lo, float hi)
 }
 
 /* The root f (f / 65535 in [0, 1]) of a f^2 + b f = d for a quadratic increasing on [0, 1] (b >= 0,
- * b + 2a >= 0), rounded to the nearest step: digit by digit, no division, no square root. With
- * delta = 2^-k the increase of q(f) = a f^2 + b f from f to f + delta is (2 a f + b) delta +
- * a delta^2; scaled by 2^(k-1) that is Q + H with Q = a f + b / 2 (the half slope at f) and
- * H = a 2^-(k+1), against the rest R scaled alike. A kept digit adds a 2^-k = 2H to Q; the next
- * digit doubles R and halves H. Unrolled: the digit is a constant, no loop counter. */
+ * b + 2a >= 0), rounded to the NEAREST step of 1 / 65535: digit by digit, no division, no square
+ * root. The digits are binary (g / 65536), so the quadratic is first written in g = f 65535 / 65536:
+ * a' = a (65536 / 65535)^2 = a + a / 2^15 (+ a / 2^32), b' = b + b / 2^16 (to within a count each),
+ * and g's 16 digits are f's steps. With delta = 2^-k the increase of q(g) = a' g^2 + b' g from g
+ * to g + delta is (2 a' g + b') delta + a' delta^2; scaled by 2^(k-1) that is Q + H with
+ * Q = a' g + b' / 2 (the half slope at g) and H = a' 2^-(k+1), against the rest R scaled alike. A
+ * kept digit adds a' 2^-k = 2H to Q; the next digit doubles R and halves H. After the last digit
+ * Q + H is the increase to the midpoint of the next step: past it, round up. Unrolled: the digit
+ * is a constant, no loop counter. */
 #define SOLVE_DIGIT(bit)                 \
     do {                                 \
         int32_t inc_ = q + h;            \
@@ -640,14 +644,16 @@ HOT_INLINE uint16_t solve_cell(int32_t a, int32_t b, int32_t d)
     uint16_t f = 0;
     if (rest <= 0) return 0;
     if (a + b <= rest) return FRAC_TOP;
+    a += a >> 15; /* g = f 65535 / 65536: the binary digits are steps of 1 / 65535 */
+    b += b >> 16;
     q = b >> 1; /* delta = 1/2 */
     h = a >> 2;
     SOLVE_DIGIT(0x8000u); SOLVE_DIGIT(0x4000u); SOLVE_DIGIT(0x2000u); SOLVE_DIGIT(0x1000u);
     SOLVE_DIGIT(0x0800u); SOLVE_DIGIT(0x0400u); SOLVE_DIGIT(0x0200u); SOLVE_DIGIT(0x0100u);
     SOLVE_DIGIT(0x0080u); SOLVE_DIGIT(0x0040u); SOLVE_DIGIT(0x0020u); SOLVE_DIGIT(0x0010u);
     SOLVE_DIGIT(0x0008u); SOLVE_DIGIT(0x0004u); SOLVE_DIGIT(0x0002u); SOLVE_DIGIT(0x0001u);
-    if (rest > q + h && f != 0xFFFFu) ++f; /* past half of the next step: round up */
-    return (uint16_t)(f - (f >> 15)); /* f / 65536 -> f / 65535 (to a step) */
+    if (rest > q + h && f != FRAC_TOP) ++f; /* past the midpoint of the next step: round up */
+    return f;
 }
 
 /* F(x_r, y) - T(cy) fy (fy - 1) at row node r > cy for y = (cy, fy). */
