@@ -644,10 +644,10 @@ HOT_INLINE uint16_t solve_cell(int32_t a, int32_t b, int32_t d)
     uint16_t f = 0;
     if (rest <= 0) return 0;
     if (a + b <= rest) return FRAC_TOP;
-    a += a >> 15; /* g = f 65535 / 65536: the binary digits are steps of 1 / 65535 */
-    b += b >> 16;
-    q = b >> 1; /* delta = 1/2 */
-    h = a >> 2;
+    /* g = f 65535 / 65536 (the binary digits are steps of 1 / 65535): q = b' / 2 = b / 2 + b / 2^17,
+     * h = a' / 4 = a / 4 + a / 2^17 (shifts by 16 are byte moves on the AVR, by 15 a loop) */
+    q = (b >> 1) + (int16_t)((int16_t)(b >> 16) >> 1); /* delta = 1/2 */
+    h = (a >> 2) + (int16_t)((int16_t)(a >> 16) >> 1);
     SOLVE_DIGIT(0x8000u); SOLVE_DIGIT(0x4000u); SOLVE_DIGIT(0x2000u); SOLVE_DIGIT(0x1000u);
     SOLVE_DIGIT(0x0800u); SOLVE_DIGIT(0x0400u); SOLVE_DIGIT(0x0200u); SOLVE_DIGIT(0x0100u);
     SOLVE_DIGIT(0x0080u); SOLVE_DIGIT(0x0040u); SOLVE_DIGIT(0x0020u); SOLVE_DIGIT(0x0010u);
@@ -682,41 +682,96 @@ typedef struct {
     uint8_t below, above;
 } probe_memo_t;
 
-/* Smallest row node r in [lo8, hi8] whose value g(r) = lerp(node(r, cy), node(r, cy + 1), fy)
- * reaches the target (hi8 when none below does); col = &everett[cy], so node(r, cy) =
- * col[row_start(r)]. All three are rising in r and node(r, cy + 1) <= g(r) <= node(r, cy) (for
- * cy >= m, or fy = 0: g = node(r, cy)), so the answer lies between the first row whose node(r, cy)
- * reaches the target and the first whose node(r, cy + 1) does: two bisections of one compare a
- * probe, then one over the interpolant in the (short) range between. 8-bit indices (the AVR's
- * native width). */
-HOT_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uint8_t cy1, int32_t target, uint16_t fy,
+/* Smallest row node r in [lo, hi] whose value g(r) = lerp(node(r, cy), node(r, cy + 1), fy) reaches
+ * the target (hi when none below does); col = &everett[cy], so node(r, cy) = col[row_start(r)].
+ * g rises with r and node(r, cy + 1) <= g(r) <= node(r, cy) (for cy >= m, or fy = 0: g = node(r, cy)),
+ * so one bisection over g decides most probes by the two table values alone (node(r, cy) below the
+ * target: g is too; node(r, cy + 1) reaching it: g does) and computes g only where they straddle
+ * the target; those values are kept for the solve. 8-bit indices (the AVR's native width). */
+NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_t cy1, int32_t target, uint16_t fy,
                               probe_memo_t *memo)
 {
-    uint8_t lo = lo8, hi = hi8, r;
     memo->below = memo->above = 255u;
     memo->below_value = memo->above_value = 0;
-    while (lo < hi) {
+    for (;;) {
+        uint8_t r;
+        int32_t n0, n1, g;
+#if defined(__AVR__) && defined(__GNUC__)
+        /* The probes the two table values decide, as the C below (~30-50 cycles a probe, gcc's
+         * ~80); leaves the loop done (lo >= hi) or at a probe r whose values n0, n1 straddle. */
+        uint8_t k, fy_zero = (uint8_t)(fy == 0);
+        __asm__ volatile(
+            "1:\n\t"
+            "cp %[lo], %[hi]\n\t"
+            "brsh 4f\n\t"
+            "mov %[r], %[lo]\n\t"          /* r = (lo + hi) / 2 */
+            "add %[r], %[hi]\n\t"
+            "lsr %[r]\n\t"
+            "mov %[k], %[r]\n\t"           /* Z = col + 4 row_start(r) = col + 2 r (r - 1) */
+            "dec %[k]\n\t"
+            "mul %[r], %[k]\n\t"
+            "movw r30, r0\n\t"
+            "clr r1\n\t"
+            "lsl r30\n\t"
+            "rol r31\n\t"
+            "add r30, %A[col]\n\t"
+            "adc r31, %B[col]\n\t"
+            "ld %A[n0], Z\n\t"
+            "ldd %B[n0], Z+1\n\t"
+            "ldd %C[n0], Z+2\n\t"
+            "ldd %D[n0], Z+3\n\t"
+            "cp %A[n0], %A[t]\n\t"
+            "cpc %B[n0], %B[t]\n\t"
+            "cpc %C[n0], %C[t]\n\t"
+            "cpc %D[n0], %D[t]\n\t"
+            "brge 2f\n\t"
+            "mov %[lo], %[r]\n\t"          /* n0 < target: lo = r + 1 */
+            "inc %[lo]\n\t"
+            "rjmp 1b\n\t"
+            "2:\n\t"
+            "tst %[fyz]\n\t"
+            "brne 3f\n\t"
+            "clr %A[n1]\n\t"               /* n1 = cy1 < r ? col[row_start(r) + 1] : 0 */
+            "clr %B[n1]\n\t"
+            "clr %C[n1]\n\t"
+            "clr %D[n1]\n\t"
+            "cp %[cy1], %[r]\n\t"
+            "brsh 5f\n\t"
+            "ldd %A[n1], Z+4\n\t"
+            "ldd %B[n1], Z+5\n\t"
+            "ldd %C[n1], Z+6\n\t"
+            "ldd %D[n1], Z+7\n\t"
+            "5:\n\t"
+            "cp %A[n1], %A[t]\n\t"
+            "cpc %B[n1], %B[t]\n\t"
+            "cpc %C[n1], %C[t]\n\t"
+            "cpc %D[n1], %D[t]\n\t"
+            "brlt 4f\n\t"                  /* straddle: leave with lo < hi */
+            "3:\n\t"
+            "mov %[hi], %[r]\n\t"          /* n1 >= target or fy = 0: hi = r */
+            "rjmp 1b\n\t"
+            "4:\n\t"
+            : [lo] "+r"(lo), [hi] "+r"(hi), [r] "=&r"(r), [k] "=&r"(k), [n0] "=&r"(n0), [n1] "=&r"(n1)
+            : [col] "r"(col), [t] "r"(target), [cy1] "r"(cy1), [fyz] "r"(fy_zero)
+            : "r0", "r30", "r31", "memory");
+        if (lo >= hi) break;
+#else
+        const int32_t *row;
+        if (lo >= hi) break;
         r = (uint8_t)((lo + hi) >> 1);
-        if (col[row_start(r)] >= target) hi = r;
-        else lo = (uint8_t)(r + 1);
-    }
-    if (fy == 0) return lo;
-    lo8 = lo;
-    hi = hi8;
-    while (lo < hi) {
-        r = (uint8_t)((lo + hi) >> 1);
-        if (cy1 < r && col[row_start(r) + 1u] >= target) hi = r;
-        else lo = (uint8_t)(r + 1);
-    }
-    hi8 = lo;
-    lo = lo8;
-    hi = hi8;
-    /* The first probe where the weight fy puts the answer between the two bounds (each value
-     * computed is kept for the solve), then halving. */
-    r = (uint8_t)(lo + (((uint16_t)(uint8_t)(hi - lo) * (uint8_t)(fy >> 8)) >> 8));
-    while (lo < hi) { /* invariant: the answer is in [lo, hi], lo <= r < hi */
-        const int32_t *row = col + row_start(r);
-        int32_t g = lerp_counts(row[0], (cy1 < r) ? row[1] : 0, fy);
+        row = col + row_start(r);
+        n0 = row[0];
+        if (n0 < target) {
+            lo = (uint8_t)(r + 1);
+            continue;
+        }
+        n1 = (cy1 < r) ? row[1] : 0;
+        if (n1 >= target || fy == 0) {
+            hi = r;
+            continue;
+        }
+#endif
+        g = n0 - (int32_t)mul_frac_unsigned((uint32_t)(n0 - n1), fy); /* lerp_counts(n0, n1, fy): n1 <= n0 */
         if (g >= target) {
             memo->above = r;
             memo->above_value = g;
@@ -726,39 +781,96 @@ HOT_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo8, uint8_t hi8, uin
             memo->below_value = g;
             lo = (uint8_t)(r + 1);
         }
-        r = (uint8_t)((lo + hi) >> 1);
     }
     return hi;
 }
 
-/* Largest column node c in [lo8, hi8] whose value h(c) = lerp(node(rx, c), node(rx + 1, c), fx)
- * still reaches the target (lo8 when none above does); row0, row1: the table rows rx and rx + 1.
- * All three fall with c and node(rx, c) <= h(c) <= node(rx + 1, c): as bisect_rows. */
-HOT_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8_t lo8, uint8_t hi8, uint8_t rx,
+/* Largest column node c in [lo, hi] whose value h(c) = lerp(node(rx, c), node(rx + 1, c), fx)
+ * still reaches the target (lo when none above does); row0, row1: the table rows rx and rx + 1.
+ * h falls with c and node(rx, c) <= h(c) <= node(rx + 1, c): as bisect_rows. */
+NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8_t lo, uint8_t hi, uint8_t rx,
                                  int32_t target, uint16_t fx, probe_memo_t *memo)
 {
-    uint8_t lo = lo8, hi = hi8, c;
     memo->below = memo->above = 255u;
     memo->below_value = memo->above_value = 0;
-    while (lo < hi) { /* largest c with node(rx + 1, c) >= target: an upper bound */
+    for (;;) {
+        uint8_t c;
+        int32_t m0, m1, h;
+#if defined(__AVR__) && defined(__GNUC__)
+        /* as in bisect_rows: the probes the two table values decide (row1 = row0 + rx entries) */
+        uint8_t fx_top = (uint8_t)(fx == FRAC_TOP);
+        uint16_t row_bytes = (uint16_t)(4u * rx);
+        __asm__ volatile(
+            "1:\n\t"
+            "cp %[lo], %[hi]\n\t"
+            "brsh 4f\n\t"
+            "mov %[c], %[lo]\n\t"          /* c = (lo + hi + 1) / 2 */
+            "sec\n\t"
+            "adc %[c], %[hi]\n\t"
+            "lsr %[c]\n\t"
+            "mov r30, %[c]\n\t"            /* Z = row1 + 4 c (c < 33) */
+            "lsl r30\n\t"
+            "lsl r30\n\t"
+            "clr r31\n\t"
+            "add r30, %A[row1]\n\t"
+            "adc r31, %B[row1]\n\t"
+            "ld %A[m1], Z\n\t"
+            "ldd %B[m1], Z+1\n\t"
+            "ldd %C[m1], Z+2\n\t"
+            "ldd %D[m1], Z+3\n\t"
+            "cp %A[m1], %A[t]\n\t"
+            "cpc %B[m1], %B[t]\n\t"
+            "cpc %C[m1], %C[t]\n\t"
+            "cpc %D[m1], %D[t]\n\t"
+            "brge 2f\n\t"
+            "mov %[hi], %[c]\n\t"          /* m1 < target: hi = c - 1 */
+            "dec %[hi]\n\t"
+            "rjmp 1b\n\t"
+            "2:\n\t"
+            "tst %[fxt]\n\t"
+            "brne 3f\n\t"
+            "clr %A[m0]\n\t"               /* m0 = c < rx ? row0[c] : 0 */
+            "clr %B[m0]\n\t"
+            "clr %C[m0]\n\t"
+            "clr %D[m0]\n\t"
+            "cp %[c], %[rx]\n\t"
+            "brsh 5f\n\t"
+            "sub r30, %A[rb]\n\t"
+            "sbc r31, %B[rb]\n\t"
+            "ld %A[m0], Z\n\t"
+            "ldd %B[m0], Z+1\n\t"
+            "ldd %C[m0], Z+2\n\t"
+            "ldd %D[m0], Z+3\n\t"
+            "5:\n\t"
+            "cp %A[m0], %A[t]\n\t"
+            "cpc %B[m0], %B[t]\n\t"
+            "cpc %C[m0], %C[t]\n\t"
+            "cpc %D[m0], %D[t]\n\t"
+            "brlt 4f\n\t"                  /* straddle: leave with lo < hi */
+            "3:\n\t"
+            "mov %[lo], %[c]\n\t"          /* m0 >= target or fx = 1: lo = c */
+            "rjmp 1b\n\t"
+            "4:\n\t"
+            : [lo] "+r"(lo), [hi] "+r"(hi), [c] "=&r"(c), [m0] "=&r"(m0), [m1] "=&r"(m1)
+            : [row1] "r"(row1), [rb] "r"(row_bytes), [t] "r"(target), [rx] "r"(rx), [fxt] "r"(fx_top)
+            : "r30", "r31", "memory");
+        (void)row0;
+        if (lo >= hi) break;
+#else
+        if (lo >= hi) break;
         c = (uint8_t)((lo + hi + 1) >> 1);
-        if (row1[c] >= target) lo = c;
-        else hi = (uint8_t)(c - 1);
-    }
-    if (fx == FRAC_TOP) return lo;
-    hi8 = lo;
-    lo = lo8;
-    hi = hi8;
-    while (lo < hi) { /* largest c with node(rx, c) >= target: a lower bound */
-        c = (uint8_t)((lo + hi + 1) >> 1);
-        if (c < rx && row0[c] >= target) lo = c;
-        else hi = (uint8_t)(c - 1);
-    }
-    hi = hi8;
-    /* the first probe where the weight fx puts the answer, as in bisect_rows */
-    c = (uint8_t)(lo + 1u + (((uint16_t)(uint8_t)(hi - lo - 1u) * (uint8_t)(fx >> 8)) >> 8));
-    while (lo < hi) { /* invariant: the answer is in [lo, hi], lo < c <= hi */
-        int32_t h = lerp_counts((c < rx) ? row0[c] : 0, row1[c], fx);
+        m1 = row1[c];
+        if (m1 < target) {
+            hi = (uint8_t)(c - 1);
+            continue;
+        }
+        m0 = (c < rx) ? row0[c] : 0;
+        if (m0 >= target || fx == FRAC_TOP) {
+            lo = c;
+            continue;
+        }
+#endif
+        h = m0 + (int32_t)mul_frac_unsigned((uint32_t)(m1 - m0), fx); /* lerp_counts(m0, m1, fx): m0 <= m1 */
         if (h >= target) {
             memo->above = c;
             memo->above_value = h;
@@ -768,7 +880,6 @@ HOT_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint
             memo->below_value = h;
             hi = (uint8_t)(c - 1);
         }
-        c = (uint8_t)((lo + hi + 1) >> 1);
     }
     return lo;
 }
