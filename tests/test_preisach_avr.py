@@ -89,8 +89,8 @@ def test_integer_core_equals_host_and_the_float_inverse(results: tuple[bp.Device
     """tsa_preisach_inverse_counts on the same states and targets: the same statuses and
     positions on the AVR as on the host (within the float inputs' 1e-4: the seeded targets are float
     arithmetic, avr-libc's last bit can differ), the same statuses as the float API, and the
-    float API's input at that position (one fraction step l / 65535 for the float rounding and
-    the clamp)."""
+    float API's input at that position (half a fraction step l / 65535 for the float API's clamp
+    to an extremum's float value, plus float rounding)."""
     device, host = results
     for d, h in zip(device.configs, host.configs):
         np.testing.assert_array_equal(d.core_status, h.core_status)
@@ -104,9 +104,9 @@ def test_integer_core_equals_host_and_the_float_inverse(results: tuple[bp.Device
         np.testing.assert_array_equal(d.full_core_status, d.full_status)
         edge = 6.0 / (d.levels - 1)  # m = 1: i_lo = -l, L cells over [-l, 6]
         inputs = -edge + (d.core_cells + d.core_fractions / lib.TSA_PREISACH_FRACTION_ONE) * edge
-        np.testing.assert_allclose(inputs, d.inverse_inputs, rtol=0, atol=1.01 * edge / 65535 + 1e-5)
+        np.testing.assert_allclose(inputs, d.inverse_inputs, rtol=0, atol=0.51 * edge / 65535 + 2e-6)
         full = -edge + (d.full_core_cells + d.full_core_fractions / lib.TSA_PREISACH_FRACTION_ONE) * edge
-        np.testing.assert_allclose(full, d.full_inputs, rtol=0, atol=1.01 * edge / 65535 + 1e-5)
+        np.testing.assert_allclose(full, d.full_inputs, rtol=0, atol=0.51 * edge / 65535 + 2e-6)
 
 
 def test_algorithm1_equals_host(results: tuple[bp.DeviceResults, bp.DeviceResults]) -> None:

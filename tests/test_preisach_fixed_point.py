@@ -41,9 +41,11 @@ def test_single_cell_solve_matches_the_square_root(case: int) -> None:
         assert ok
         f_ref = np.sqrt((desired - 0.25 + mass) / (2.0 * mass))
         if frac >= 0.05:  # the root is infinitely steep at 0: there only the output is checked
-            assert abs(v / 6.0 - f_ref) <= STEP + 1e-6
-        # one fraction step (the solve's resolution) of the output's slope 4 T f, plus 1e-5 of the range 2 T
-        assert abs(op.step(v) - desired) <= 1e-5 * abs(2.0 * mass) + 4.0 * abs(mass) * frac * STEP
+            assert abs(v / 6.0 - f_ref) <= 0.5 * STEP + 1e-6  # rounded to the nearest step
+        # 1e-5 of the range 2 T; where the slope 4 T f exceeds 1.31 range per cell (f > 0.655) half a
+        # step of it is more than that: the 16-bit grid's limit on this one-cell plane (docs s. 3a)
+        slope = 4.0 * abs(mass) * frac
+        assert abs(op.step(v) - desired) <= max(1e-5 * abs(2.0 * mass), 0.5 * STEP * slope) + 1e-6  # + float32 output
 
 
 def test_off_diagonal_cell_solve_matches_numpy_roots() -> None:
@@ -63,12 +65,14 @@ def test_off_diagonal_cell_solve_matches_numpy_roots() -> None:
             op = PreisachOperator(model)
             v, ok = op.inverse(float(desired))
             assert ok
-            assert abs(v - x_ref) <= edge * STEP + 1e-5
+            assert abs(v - x_ref) <= 0.5 * edge * STEP + 1e-5  # rounded to the nearest step
             y = op.step(v)
-            # plus one fraction step times the slope du/dx = 2 (rho l + mu s): L = 2 is coarse
-            resolution = edge * STEP * 2.0 * (rho * edge + (mu * s + mu * edge * STEP))
-            assert abs(y - desired) <= 1e-5 * abs(total) + 1e-6 + resolution
-            assert abs(_per_cell_output(op) - y) <= 1e-5 * abs(total) + 1e-6 + resolution
+            # 1e-5 of the output range 2 (rho + mu / 2) l^2 of the move; half a step of the slope
+            # du/dx = 2 (rho l + mu s) exceeds that only where the slope is above 1.31 range per cell
+            full_range = 2.0 * (rho + 0.5 * mu) * edge**2
+            half_step = 0.5 * edge * STEP * 2.0 * (rho * edge + mu * s)
+            assert abs(y - desired) <= max(1e-5 * full_range, half_step) + 1e-6
+            assert abs(_per_cell_output(op) - y) <= 1e-5 * abs(total) + 1e-6 + 2.0 * half_step
 
 
 def _fill_stack(op: PreisachOperator, centre: float, amp: float) -> None:

@@ -4,10 +4,13 @@ A C driver (below) builds random sign-definite models at every L up to the maxim
 update / output / inverse / Algorithm 1 / per-cell reference with random inputs, including the
 range ends, equal repeats and stack overflow. It fails on any sanitizer report, on an exact
 inverse that misses a reachable target, or on a table output that disagrees with the per-cell
-reference. Both comparisons allow the operator's fixed-point input resolution (l / 65535,
-tsa/preisach.h) on top of 1e-5 (3e-5) of the span: for the forward, its bound from the
-densities; for the inverse, half the output change of one resolution step at the found input
-(measured by applying the neighbouring steps). Both are far below 1e-5 of the span at L >= 15.
+reference. The inverse must reach every reachable target within 1e-5 of the operator's output
+range (from the initial output, lonely stroke not yet made, to the output at i_max), with no
+allowance, at L >= 3. At L = 1, 2 a heavy diagonal cell makes the output's slope up to twice the
+range per cell, and half an input step of l / 65535 (the nearest position the forward operator
+can take) is then up to 1.5e-5 of the range: there the bound is half the output change of one
+step either side (measured by applying the neighbouring steps). The forward comparison allows
+the fixed-point input resolution from the densities on top of 3e-5 of the span.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ int main(void)
     int levels, trial, k, failures = 0, full_checks = 0, merged = 0;
     for (levels = 1; levels <= TSA_PREISACH_MAX_LEVELS; ++levels) {
         for (trial = 0; trial < 3; ++trial) {
-            float top, bottom, span, y, yc, v, max_density = 0.0f, forward_allowance;
+            float top, bottom, span, range, y, yc, v, max_density = 0.0f, forward_allowance;
             uint16_t ev;
             int cells = levels * (levels + 1) / 2;
             p.levels = (uint8_t)levels;
@@ -55,6 +58,12 @@ int main(void)
             tsa_preisach_step(&s, &t, p.i_max, &top);
             tsa_preisach_step(&s, &t, p.i_min, &bottom);
             span = fabsf(top - bottom) + 1e-6f;
+            { /* the output range: from the initial output (no stroke yet) to the output at i_max */
+                tsa_preisach_state_t fresh;
+                float y0;
+                if (tsa_preisach_state_init(&fresh, &t) != TSA_OK || tsa_preisach_output(&t, &fresh, &y0) != TSA_OK) return 23;
+                range = fabsf(top - y0) + 1e-6f;
+            }
             /* each extremum off by half a step; sensitivities add up to 4 max|d| (i_max - i_lo) */
             forward_allowance = 4.0f * max_density * (t.i_max - t.i_lo) * 0.5f * t.fraction_edge;
             cfg.step = 0.4f * t.edge; cfg.step_tolerance = 0.01f * t.edge;
@@ -91,7 +100,7 @@ int main(void)
                         tsa_preisach_state_t applied = s; /* the nested phase keeps its stack */
                         if (tsa_preisach_step(&applied, &t, v, &y) != TSA_OK) return 16;
                         float resolution = 0.0f;
-                        if (st == TSA_OK && fabsf(y - target) > 1e-5f * span + 1e-6f) {
+                        if (st == TSA_OK && levels <= 2 && fabsf(y - target) > 1e-5f * range + 1e-6f) {
                             /* half the output change of one input step either side of v */
                             float y_lo = y, y_hi = y;
                             tsa_preisach_state_t probe = s;
@@ -100,7 +109,7 @@ int main(void)
                             if (v + t.fraction_edge <= p.i_max && tsa_preisach_step(&probe, &t, v + t.fraction_edge, &y_hi) != TSA_OK) return 18;
                             resolution = 0.5f * fmaxf(fabsf(y_hi - y), fabsf(y - y_lo));
                         }
-                        if (st == TSA_OK && fabsf(y - target) > 1e-5f * span + 1e-6f + resolution) {
+                        if (st == TSA_OK && fabsf(y - target) > 1e-5f * range + 1e-6f + resolution) {
                             printf("inverse missed %g by %g at L=%d depth %d\n", target, y - target, levels, s.count);
                             failures++;
                         }

@@ -692,7 +692,6 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_
                               probe_memo_t *memo)
 {
     memo->below = memo->above = 255u;
-    memo->below_value = memo->above_value = 0;
     for (;;) {
         uint8_t r;
         int32_t n0, n1, g;
@@ -792,7 +791,6 @@ NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8
                                  int32_t target, uint16_t fx, probe_memo_t *memo)
 {
     memo->below = memo->above = 255u;
-    memo->below_value = memo->above_value = 0;
     for (;;) {
         uint8_t c;
         int32_t m0, m1, h;
