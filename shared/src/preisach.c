@@ -293,8 +293,11 @@ static int32_t everett_cached(const tsa_preisach_table_t *t, int rx, uint16_t fx
         d = (uint16_t)(fx - fy);
         return mul_frac(mul_frac(diag_mass(t, rx), d), d);
     }
-    a = lerp_counts(node(t, rx, cy), node(t, rx, cy + 1), fy);
-    b = lerp_counts(node(t, rx + 1, cy), node(t, rx + 1, cy + 1), fy);
+    { /* the rows rx and rx + 1 of the table (row_start(rx + 1) = row_start(rx) + rx) */
+        const int32_t *row0 = &t->everett[row_start(rx)], *row1 = row0 + rx;
+        a = lerp_counts(row0[cy], (cy + 1 < rx) ? row0[cy + 1] : 0, fy);
+        b = lerp_counts(row1[cy], row1[cy + 1], fy);
+    }
     return lerp_counts(a, b, fx) + cx + cyc;
 }
 
@@ -908,11 +911,14 @@ static tsa_status_t inverse_rising(const tsa_preisach_table_t *t, const tsa_prei
      * bisection over the pairs (a full stack has 15). */
     {
         uint8_t lo = 0, hi = (uint8_t)(a >> 1); /* pairs passed: hi = all (the move reaches i_max) */
-        if (hi != 0 && want <= s->outputs[a - 2]) hi = 0; /* the usual case: the first */
-        while (lo < hi) {
-            uint8_t mid = (uint8_t)((lo + hi) >> 1);
-            if (want > s->outputs[a - 2u * mid - 2u]) lo = (uint8_t)(mid + 1);
-            else hi = mid;
+        if (hi != 0) {
+            const int32_t *first = &s->outputs[a - 2]; /* U of e_(a-1); pair k: first[-2k] */
+            if (want <= *first) hi = 0; /* the usual case: the first */
+            while (lo < hi) {
+                uint8_t mid = (uint8_t)((lo + hi) >> 1);
+                if (want > *(first - 2u * mid)) lo = (uint8_t)(mid + 1);
+                else hi = mid;
+            }
         }
         a = (uint8_t)(a - 2u * lo);
     }
@@ -980,11 +986,14 @@ static tsa_status_t inverse_falling(const tsa_preisach_table_t *t, const tsa_pre
      * as for the rising move. */
     {
         uint8_t lo = 0, hi = (uint8_t)((b - 1) >> 1);
-        if (hi != 0 && want >= s->outputs[b - 2]) hi = 0; /* the usual case: the first */
-        while (lo < hi) {
-            uint8_t mid = (uint8_t)((lo + hi) >> 1);
-            if (want < s->outputs[b - 2u * mid - 2u]) lo = (uint8_t)(mid + 1);
-            else hi = mid;
+        if (hi != 0) {
+            const int32_t *first = &s->outputs[b - 2]; /* U of e_(b-1); pair k: first[-2k] */
+            if (want >= *first) hi = 0; /* the usual case: the first */
+            while (lo < hi) {
+                uint8_t mid = (uint8_t)((lo + hi) >> 1);
+                if (want < *(first - 2u * mid)) lo = (uint8_t)(mid + 1);
+                else hi = mid;
+            }
         }
         b = (uint8_t)(b - 2u * lo);
     }
