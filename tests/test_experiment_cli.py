@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -13,7 +14,7 @@ import numpy as np
 import pytest
 
 from tsactl import tcs
-from tsactl.sim import SimulatedBoard
+from tsactl.sim import SimulatedBoard, scripted_board
 
 ROOT = Path(__file__).resolve().parent.parent
 ELF = ROOT / "build" / "firmware" / "tsa_firmware.elf"
@@ -22,8 +23,9 @@ TSACTL = [sys.executable, "-m", "tsactl"]
 pytestmark = pytest.mark.sim
 
 
-# a board streamed at ~7x real time: a 16 ms tick and a 10 s lease keep a shared host in step (docs/cli.md)
+# the --sim defaults on a board of the test's own: a 16 ms tick, a 10 s lease, two commands in flight
 FAST = ("--tick-us", "16000", "--lease-ms", "10000", "--pipeline", "2")
+TICK_S = 0.016
 
 
 def tsactl(*args: str, timeout: float = 180) -> subprocess.CompletedProcess:
@@ -34,7 +36,9 @@ def tsactl(*args: str, timeout: float = 180) -> subprocess.CompletedProcess:
 def sim():
     if not ELF.is_file():
         pytest.fail(f"needs {ELF}: run `make firmware sim`")
-    with SimulatedBoard(elf=ELF, channel_plants={3: "tcs"}, tcs_load_g=800, truth_rate_hz=500) as board:
+    # paced as `--sim` paces its own (speed cap and host lead for the 16 ms tick)
+    with scripted_board(tick_period_s=TICK_S, elf=ELF, channel_plants={3: "tcs"}, tcs_load_g=800,
+                        truth_rate_hz=500) as board:
         yield board
 
 
@@ -44,6 +48,7 @@ def test_steps_log_follows_the_levels_and_the_plant_truth(sim, tmp_path):
                "--log", str(log), "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
+    assert out["underruns"] == 0 and out["underruns_total"] == 0 and out["runs"] == [{"name": "steps", "underruns": 0}]
     data = tcs.read_stroke_log(log)
     # the whole protocol is logged (11 pauses of 1.5 s at a 16 ms tick, then the hold), each tick once
     assert out["rows"] >= 11 * 1.5 / 0.016 and data.time_s[-1] >= 11 * 1.5  # the identify tcs reader takes it as it is
@@ -71,6 +76,7 @@ def test_triangle_falling_amplitude(sim, tmp_path):
     r = tsactl("experiment", "triangle", "--port", sim.url, *FAST, "--low", "0", "--high", "12", "--rate", "3",
                "--cycles", "3", "--amplitude", "falling", "--amplitude-step", "0.25", "--log", str(log), "--json")
     assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["underruns_total"] == 0
     cols = np.genfromtxt(log, delimiter=",", names=True)
     from scipy.signal import find_peaks
 
@@ -99,11 +105,13 @@ def test_train_interrupted_then_resumed_from_its_state_file(tmp_path):
             time.sleep(0.05)
         assert proc.poll() is None, proc.communicate()
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=120)
+        first_out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 130, err
+    first = json.loads(first_out)  # the cycles completed before Ctrl-C, each on schedule
+    assert first["underruns_total"] == 0 and len(first["runs"]) >= 2
     assert "interrupted" in err and "run the same command to resume" in err
     saved = json.loads(state.read_text())
     done = saved["cycles_done"]
@@ -112,6 +120,9 @@ def test_train_interrupted_then_resumed_from_its_state_file(tmp_path):
     assert r.returncode == 0, r.stderr
     second = json.loads(r.stdout)
     assert second["resumed_at"] == done and second["cycles_done"] == done + 2 and second["complete"]
+    assert [run["underruns"] for run in second["runs"]] == [0, 0]
+    pacing = second["simulator"]  # --sim paces its board: a speed cap, and a lead of one frame's rows
+    assert pacing["speed_cap"] > 0 and pacing["host_lead_s"] == pytest.approx(5 * TICK_S)
     peaks = np.array(second["peak_contraction_mm"])
     assert peaks.size == done + 2 and np.all(peaks > 1.0)
     assert np.ptp(peaks) < 0.3  # twisting below the coiling onset is repeatable cycle to cycle
@@ -129,6 +140,7 @@ def test_train_below_the_minimum_taut_load_warns_with_the_plants_residual(tmp_pa
                "--state", str(tmp_path / "s.json"), "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
+    assert out["underruns_total"] == 0
     expect = (1.0 - 100.0 / truth_g) * np.array(out["peak_contraction_mm"])
     np.testing.assert_allclose(out["return_mm"], expect, atol=0.25)  # the sensor's 0.14 mm steps
     assert min(out["return_mm"]) > 0.5
@@ -157,6 +169,7 @@ def test_min_load_finds_each_strings_minimum_within_one_step():
                    str(step), "--twist-turns", "30", "--rate", "4", "--json", timeout=400)
         assert r.returncode == 0, r.stderr
         out = json.loads(r.stdout)
+        assert out["underruns_total"] == 0 and len(out["runs"]) == len(out["trials"])
         found[seed] = out["min_load_g"]
         assert abs(found[seed] - truth_g) < step, (seed, found[seed], truth_g)
         assert out["simulated_min_taut_load_g"] == pytest.approx(truth_g)  # reported beside the answer
@@ -181,8 +194,8 @@ def test_min_load_search_against_the_plants_residual():
     from tsactl import experiments as ex
     from tsactl.board import Board
 
-    with SimulatedBoard(elf=ELF, channel_plants={3: "tcs"}, tcs_load_g=800, truth_rate_hz=200,
-                        params={3: {"min_taut_load_g": 450.0}}) as board:
+    with scripted_board(tick_period_s=ex.SIM_TICK_PERIOD_US * 1e-6, elf=ELF, channel_plants={3: "tcs"},
+                        tcs_load_g=800, truth_rate_hz=200, params={3: {"min_taut_load_g": 450.0}}) as board:
         with Board.connect(board.url) as link:
             session = ex.TcsSession(link, sim=board)
             seen: list[float] = []
@@ -196,6 +209,7 @@ def test_min_load_search_against_the_plants_residual():
             high = ex.min_load(session, setter, start_g=400, step_g=100, max_g=800, twist_turns=20, rate_rev_s=5)
             with pytest.raises(ex.ExperimentError, match="--twist-turns 41 is above channel 4's maximum turns"):
                 ex.min_load(session, setter, twist_turns=41)
+            assert session.underran() == [] and len(session.run_underruns) == 5
     assert seen == [100, 200, 300, 400, 500]
     assert low.load_g is None and not any(t.returned for t in low.trials)
     for t in low.trials + high.trials[:1]:
@@ -207,3 +221,71 @@ def test_min_load_search_against_the_plants_residual():
 def test_port_or_sim_is_required():
     r = tsactl("experiment", "steps")
     assert r.returncode == 2 and "give exactly one of --port (a board) or --sim" in r.stderr
+    from click.testing import CliRunner
+
+    from tsactl.cli import main
+
+    r = CliRunner().invoke(main, ["experiment", "steps", "--port", "socket://127.0.0.1:9", "--speed", "2"])
+    assert r.exit_code == 2 and "--speed, --realtime and --host-lead-ms pace the simulated board: they need --sim" in r.output
+    r = CliRunner().invoke(main, ["experiment", "steps", "--sim", "--realtime", "--speed", "3"])
+    assert r.exit_code == 2 and "--realtime means --speed 1; got --speed 3 too" in r.output
+
+
+def stalled_steps(board: SimulatedBoard, tmp_path: Path, *extra: str) -> tuple[int, dict, str]:
+    """`experiment steps` on ``board`` with the tsactl process stopped (SIGSTOP, a host the OS
+    deschedules) for 1 wall second in the middle of the stream: longer than the 63-row ring's
+    0.5 s of device time at the 8 ms tick at any simulator speed above 0.5x (a 60 s lease and a
+    10 s reply timeout outlast the stop). Returns (exit status, JSON, stderr)."""
+    base = board.shaft_turns(3)
+    proc = subprocess.Popen([*TSACTL, "experiment", "steps", "--port", board.url, "--tick-us", "8000",
+                             "--lease-ms", "60000", "--timeout", "10", "--stop", "4", "--step", "2", "--pause-s", "1.5",
+                             "--log", str(tmp_path / "stalled.csv"), "--json", *extra],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120  # a hang guard only
+        while time.monotonic() < deadline and proc.poll() is None and board.shaft_turns(3) < base + 1.0:
+            time.sleep(0.01)  # the stream plays its second level: the ring is in use
+        assert proc.poll() is None, proc.communicate()
+        os.kill(proc.pid, signal.SIGSTOP)
+        time.sleep(1.0)
+        os.kill(proc.pid, signal.SIGCONT)
+        out, err = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, json.loads(out), err
+
+
+def test_a_stalled_host_underruns_an_unpaced_board_and_the_command_says_so(tmp_path):
+    """Unpaced (no cap, no host lead: the simulator runs on while the host is stopped) the ring
+    runs dry: the command prints its JSON with the count, then exits 1 naming the run."""
+    with scripted_board(speed=0, host_lead_s=0, elf=ELF, channel_plants={3: "tcs"}, truth=False) as board:
+        code, out, err = stalled_steps(board, tmp_path)
+    assert code == 1, err
+    assert out["underruns"] > 0 and out["runs"] == [{"name": "steps", "underruns": out["underruns"]}]
+    assert (f"the device ran out of setpoints in 1 of 1 runs (steps: {out['underruns']} underrun ticks)" in err
+            and "--allow-underruns" in err)
+
+
+def test_allow_underruns_accepts_them_with_a_warning(capsys):
+    from tsactl.commands.experiment import check_underruns
+
+    report = {"runs": [{"name": "identification", "underruns": 0}, {"name": "tracking", "underruns": 12}],
+              "underruns_total": 12, "move_underruns": 0}
+    check_underruns(report, allow=True)
+    assert "warning: the device ran out of setpoints (tracking: 12 underrun ticks); accepted" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        check_underruns(report, allow=False)
+    assert stop.value.code == 1
+    assert "in 1 of 2 runs (tracking: 12 underrun ticks)" in capsys.readouterr().err
+    check_underruns({"runs": [{"name": "steps", "underruns": 0}]}, allow=False)  # none: no exit
+
+
+def test_a_stalled_host_costs_a_paced_board_wall_time_not_underruns(sim, tmp_path):
+    """The same stall on the paced board: the simulator waits for the silent host (a pause
+    counted), the ring never runs dry."""
+    pauses0 = sim.stats()["host_pauses"]
+    code, out, err = stalled_steps(sim, tmp_path)
+    assert code == 0, err
+    assert out["underruns"] == 0 and out["underruns_total"] == 0 and out["move_underruns"] == 0
+    assert sim.stats()["host_pauses"] > pauses0

@@ -11,7 +11,7 @@ import pytest
 
 from tsactl import experiments as ex
 from tsactl.board import Board
-from tsactl.sim import SimulatedBoard
+from tsactl.sim import scripted_board
 
 ROOT = Path(__file__).resolve().parent.parent
 ELF = ROOT / "build" / "firmware" / "tsa_firmware.elf"
@@ -50,17 +50,31 @@ def test_played_rows_follows_the_ring_through_underruns() -> None:
 def run(tmp_path_factory):
     if not ELF.is_file():
         pytest.fail(f"needs {ELF}: run `make firmware sim`")
-    with SimulatedBoard(elf=ELF, channel_plants={0: "finger"}, truth_rate_hz=100) as sim:
+    # paced as `tsactl experiment finger-e2e --sim` runs it (speed cap and host lead for the session's tick)
+    with scripted_board(tick_period_s=ex.SIM_TICK_PERIOD_US * 1e-6, elf=ELF, channel_plants={0: "finger"},
+                        truth_rate_hz=100) as sim:
         with Board.connect(sim.url, reply_timeout_s=5.0) as board:
             session = ex.TcsSession(board, channel=1, sim=sim, sensor=ex.finger_sensor_field(), relative=False)
             result = ex.finger_e2e(session, tmp_path_factory.mktemp("finger"))
             truth = sim.truth()
-    return result, truth
+    return result, truth, session
+
+
+@pytest.mark.sim
+def test_every_run_played_its_schedule(run):
+    """On the paced simulated board no run (identification, validation, each conditioning and
+    tracking) and no move between them found the device's setpoint ring empty."""
+    result, _, session = run
+    names = [name for name, _ in session.run_underruns]
+    assert names == ["identification", "validation"] + [f"{kind}_{comp}" for comp in ex.FINGER_COMPENSATIONS
+                                                         for kind in ("conditioning", "tracking")]
+    assert session.underran() == [] and session.move_underruns == 0
+    assert all(t.underruns == 0 for t in result.tracking.values())
 
 
 @pytest.mark.sim
 def test_logged_angle_is_the_fingers_true_angle(run):
-    result, truth = run
+    result, truth, _ = run
     cols = np.genfromtxt(result.logs["identification"], delimiter=",", names=True)
     # at the end of each 2 s wait the finger is still: the logged angle (ADC0 through the firmware's
     # transfer) against the true angles the simulator recorded at the same turns while still
@@ -75,7 +89,7 @@ def test_logged_angle_is_the_fingers_true_angle(run):
 
 @pytest.mark.sim
 def test_proposed_operator_beats_the_conventional_one(run):
-    result, _ = run
+    result, _, _ = run
     idr, val = result.identification_rms_deg, result.validation_rms_deg
     assert idr[1] < 0.5 * idr[0] and idr[1] < 1.0  # the lonely stroke needs m >= 1 (ch. 3)
     assert val[1] < val[0] and val[1] < 2.0
@@ -86,7 +100,7 @@ def test_device_compensated_tracking_by_model(run):
     """The device's exact inverse (desired angles streamed in the hysteretic space) of the
     expanded model tracks best, the conventional model worse, no hysteresis model worst; the
     device's predicted output equals the host operator fed the same measured turns."""
-    result, truth = run
+    result, truth, _ = run
     trk = result.tracking
     assert set(trk) == set(ex.FINGER_COMPENSATIONS)
     assert trk["expanded"].unreachable == 0
@@ -102,5 +116,5 @@ def test_device_compensated_tracking_by_model(run):
     assert np.isfinite(dev).all()
     rows = np.unique(np.round(cols["desired_scheduled"], 2))
     assert np.max(np.abs(rows[np.clip(np.searchsorted(rows, dev), 0, rows.size - 1)] - dev)) < 0.1
-    if trk["expanded"].underruns == 0:  # then the rows played on schedule
-        assert np.max(np.abs(dev - cols["desired_scheduled"])) < 0.006
+    assert trk["expanded"].underruns == 0  # so the rows played on schedule
+    assert np.max(np.abs(dev - cols["desired_scheduled"])) < 0.006

@@ -48,6 +48,9 @@ TCS_MAX_TURNS = 40.0
 #: follows a 1.2 rev/s ramp closely (kff = nu 2 pi / Km^ of docs/simulator.md), limits over 0..40 turns
 TCS_CHANNEL_PARAMS: dict[str, float] = {"kp_v_per_rev": 8.0, "kff_v_per_rps": 1.9, "limit_min_rev": -5.0,
                                         "limit_max_rev": TCS_MAX_TURNS, "setpoint_space": 0}
+#: the control period a session sets on the simulated board unless told otherwise: half the rows
+#: of the firmware's default 8 ms, so a Python host on a shared machine streams them with margin
+SIM_TICK_PERIOD_US = 16000
 LOG_COLUMNS = ["time_s", "turns", "contraction_mm", "setpoint_turns", "effort_V"]
 _KNOWN_TLM = {"tick", "setpoint_turns", "measured_turns", "effort_mv", "faults", "frames_ok", "crc_errors",
               "rx_overruns", "duplicates"}
@@ -268,9 +271,10 @@ class TcsSession:
             # reach of a busy host's keep-alive; 10 s of simulated time is ~1.4 s of host time
             lease_timeout_ms = 10000
         if tick_period_us is None and sim is not None:
-            # ~7x real time at an 8 ms tick is ~900 rows/s of host time, more than a shared host
-            # streams without underruns; at 16 ms it keeps up (measured: 0 underruns)
-            tick_period_us = 16000
+            # unthrottled (~7x real time) an 8 ms tick is ~900 rows/s of host time, more than a
+            # shared host streams without underruns; the --sim commands also cap and pace the
+            # simulator (tsactl.sim.scripted_board), the 16 ms tick keeps the host's share small
+            tick_period_us = SIM_TICK_PERIOD_US
         values: dict[str, int] = {}
         if lease_timeout_ms is not None:
             values["lease_timeout_ms"] = int(lease_timeout_ms)
@@ -281,6 +285,9 @@ class TcsSession:
         board.set_telemetry(1)
         board.clear_faults()
         self._clock_offset_s: float | None = None  # simulated time - device time
+        #: every recorded run in order: (name, underrun ticks); a repeated run appears again
+        self.run_underruns: list[tuple[str, int]] = []
+        self.move_underruns = 0  # underrun ticks of the unlogged moves between runs
         self.reference_mm: dict[str, float] = self._reading_now()  # zero contraction, per source
 
     # ---- sensor --------------------------------------------------------------------
@@ -314,7 +321,7 @@ class TcsSession:
         out: dict[str, float] = {}
         if self.sensor_field is not None:
             self.board.telemetry(clear=True)
-            time.sleep(0.1)
+            self._wait(max(0.1, 12 * self.board.tick_period_s))  # about a dozen telemetry frames
             reading = self._telemetry_reading(self.board.telemetry())
             if reading is not None:
                 out["telemetry"] = float(np.nanmedian(reading[-10:]))
@@ -323,6 +330,18 @@ class TcsSession:
             if truth["t_s"].size:
                 out["sim"] = float(self._sim_position_mm(truth["sensor_V"][-1:, self.channel - 1])[0])
         return out
+
+    def _wait(self, seconds: float) -> None:
+        """Let ``seconds`` of device time pass: on the simulated board in simulated time (a paced
+        simulator pauses while the host is silent, so a wall-clock sleep would not advance it)."""
+        if self.sim is not None:
+            self.sim.wait_sim_time(seconds)
+        else:
+            time.sleep(seconds)
+
+    def underran(self) -> list[tuple[str, int]]:
+        """The recorded runs that found the device's setpoint ring empty: (name, underrun ticks)."""
+        return [(name, n) for name, n in self.run_underruns if n > 0]
 
     # ---- streaming -----------------------------------------------------------------
     def measured_turns(self) -> float:
@@ -334,9 +353,10 @@ class TcsSession:
         here = self.measured_turns()
         if abs(here - turns) < 1e-3:
             return
-        self.board.stream(ramp_trajectory(here, turns, rate_rev_s or self.move_rate_rev_s, hold_s=hold_s,
-                                          channel=self.channel), pipeline=self.pipeline,
-                          wall_timeout_s=2.0 * abs(here - turns) / (rate_rev_s or self.move_rate_rev_s) + 60.0)
+        moved = self.board.stream(ramp_trajectory(here, turns, rate_rev_s or self.move_rate_rev_s, hold_s=hold_s,
+                                                  channel=self.channel), pipeline=self.pipeline,
+                                  wall_timeout_s=2.0 * abs(here - turns) / (rate_rev_s or self.move_rate_rev_s) + 60.0)
+        self.move_underruns += int(moved.underruns)
 
     def run(self, traj: Trajectory, name: str, progress: ProgressFn | None = None,
             settle_s: float = 0.2) -> Recording:
@@ -368,7 +388,7 @@ class TcsSession:
         try:
             result = board.stream(traj, pipeline=self.pipeline, wall_timeout_s=2.0 * traj.duration_s + 60.0, progress=None if progress is None else
                                   (lambda k, n: progress(k * board.tick_period_s, n_rows * board.tick_period_s)))
-            time.sleep(settle_s)
+            self._wait(settle_s)  # the last frames of the hold
         finally:
             done.set()
             th.join(timeout=5)
@@ -394,6 +414,7 @@ class TcsSession:
             if traj.space == "hysteretic":
                 extra["device_desired"] = tlm["hyst_desired_centi"][keep]
                 extra["predicted"] = tlm["hyst_predicted_centi"][keep]
+        self.run_underruns.append((name, int(result.underruns)))
         return Recording(name, t_dev, turns, tlm["setpoint_rev"][keep, c], tlm["effort_V"][keep, c], contraction,
                          source, meta, extra)
 
@@ -446,7 +467,7 @@ class TcsSession:
     def reading_untwisted(self) -> float:
         """The sensor reading (mm) with the string held untwisted at 0 turns now (NaN: no sensor)."""
         self.move_to(0.0)
-        time.sleep(0.05)
+        self._wait(0.05)
         now = self._reading_now()
         return now.get("telemetry", now.get("sim", float("nan")))
 

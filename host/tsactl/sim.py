@@ -502,6 +502,64 @@ class SimulatedBoard:
             pass
 
 
+# ---- scripted runs (tsactl demo, tsactl experiment --sim) ----
+
+#: Rows per wall second a scripted run asks of the host: the speed cap is this times the tick
+#: (4 simulated s per wall s at the firmware's 8 ms tick, 8 at 16 ms). Unthrottled the simulator
+#: runs 5-9x real time and a Python host on a loaded 2-core machine falls behind the device's rows
+#: (underruns); capped so and paced (scripted_board) it keeps up (docs/cli.md, `make demo`).
+SCRIPTED_ROWS_PER_WALL_S = 500.0
+#: The firmware's default control period (params/default.toml tick_period_us = 8000).
+DEFAULT_TICK_PERIOD_S = 0.008
+#: The speed cap of a scripted run at the default tick (`tsactl demo --speed`).
+SCRIPTED_SPEED = SCRIPTED_ROWS_PER_WALL_S * DEFAULT_TICK_PERIOD_S
+
+
+def scripted_speed(tick_period_s: float = DEFAULT_TICK_PERIOD_S) -> float:
+    """The speed cap of a scripted run at ``tick_period_s``: SCRIPTED_ROWS_PER_WALL_S rows per wall second."""
+    return SCRIPTED_ROWS_PER_WALL_S * _check_tick(tick_period_s)
+
+
+def scripted_host_lead_s(tick_period_s: float = DEFAULT_TICK_PERIOD_S) -> float:
+    """The host lead of a scripted run: one STREAM_SETPOINTS frame's rows of simulated time (5
+    ticks, 40 ms at 8 ms). A streaming host sends a frame each time that many rows are free, so
+    the simulator pauses only when the host is late; a longer lead let a host that kept talking
+    but sent its rows late underrun (docs/cli.md)."""
+    from tsactl.protocol import STREAM_MAX_TICKS  # noqa: PLC0415 - cffi, only when a board starts
+
+    return STREAM_MAX_TICKS * _check_tick(tick_period_s)
+
+
+def scripted_board(*, speed: float | None = None, tick_period_s: float = DEFAULT_TICK_PERIOD_S,
+                   host_lead_s: float | None = None, **kwargs: Any) -> SimulatedBoard:
+    """A SimulatedBoard (not started: use it in ``with``) for a scripted run that streams rows at
+    ``tick_period_s``: at most ``speed`` simulated seconds per wall second (default
+    ``scripted_speed(tick_period_s)``; 0: as fast as possible), paused while the connected host
+    has been silent for ``host_lead_s`` simulated seconds (default
+    ``scripted_host_lead_s(tick_period_s)``; 0: never pause), so a host descheduled on a loaded
+    machine costs wall time, not underruns. ``kwargs`` go to SimulatedBoard (plants, truth, ...).
+    The one place `tsactl demo` and `tsactl experiment --sim` start their board."""
+    cap = scripted_speed(tick_period_s) if speed is None else speed
+    lead = scripted_host_lead_s(tick_period_s) if host_lead_s is None else host_lead_s
+    return SimulatedBoard(speed=cap, host_lead_s=lead, **kwargs)
+
+
+def pacing_stats(sim: SimulatedBoard) -> dict[str, float]:
+    """The simulator's pacing figures now: speed cap, host lead, pauses begun and wall seconds
+    spent paused (cumulative since start; subtract two readings for one run)."""
+    st = sim.stats()
+    return {"speed_cap": float(st["speed_cap"]), "host_lead_s": float(st["host_lead_s"]),
+            "host_pauses": int(st["host_pauses"]), "host_paused_wall_s": float(st["host_paused_wall_s"]),
+            "sim_s": float(st["sim_s"]), "wall_s": float(st["wall_s"])}
+
+
+def _check_tick(tick_period_s: float) -> float:
+    tick = float(tick_period_s)
+    if not (math.isfinite(tick) and 0.001 <= tick <= 0.032):
+        raise ValueError(f"tick_period_s must be 0.001..0.032 s (the firmware's tick_period_us range), got {tick_period_s!r}")
+    return tick
+
+
 def _check_channel(channel: int) -> int:
     if not isinstance(channel, (int, np.integer)) or not 0 <= int(channel) < CHANNELS:
         raise ValueError(f"channel must be an integer 0..{CHANNELS - 1}, got {channel!r}")

@@ -9,15 +9,13 @@ from pathlib import Path
 import click
 
 from tsactl.commands._link_options import handle_errors
+from tsactl.sim import SCRIPTED_SPEED
 
-#: Simulated seconds per wall second. Unthrottled, the simulator runs 5-7x real time and a
-#: Python host on a busy machine falls behind its 8 ms rows (underruns); capped here it keeps up
-#: and the demo's 265 simulated seconds take about 85 s of wall time (docs/cli.md).
-DEMO_SPEED = 4.0
-#: The simulator pauses when the host sent nothing for this long (simulated seconds), a sixth of
-#: the device's 63-row ring at the demo's 8 ms tick: a host process that the OS deschedules for a
-#: while then costs wall time instead of underruns (the pauses are reported).
-DEMO_HOST_LEAD_S = 0.04
+#: Simulated seconds per wall second (shared with `tsactl experiment --sim`): capped, and paused
+#: while the host is silent for one stream frame's rows (40 ms simulated at the 8 ms tick), a host
+#: on a busy machine keeps up with its 8 ms rows and the demo's 265 simulated seconds take about
+#: 85 s of wall time (docs/cli.md).
+DEMO_SPEED = SCRIPTED_SPEED
 
 
 @click.command("demo")
@@ -39,7 +37,7 @@ def demo(out_dir: Path, params_file: Path | None, cycles: int, random_count: int
     from tsactl import trajectory as tj  # noqa: PLC0415
     from tsactl.board import Board  # noqa: PLC0415
     from tsactl.commands.run import execute_run, summary_text  # noqa: PLC0415
-    from tsactl.sim import SimulatedBoard, project_root  # noqa: PLC0415
+    from tsactl.sim import project_root, scripted_board  # noqa: PLC0415
 
     sys.setswitchinterval(0.0005)
     root = project_root()
@@ -47,9 +45,9 @@ def demo(out_dir: Path, params_file: Path | None, cycles: int, random_count: int
     t_start = time.monotonic()
     ps = paramfile.load(params_file)
     underran: list[str] = []
-    with SimulatedBoard(speed=speed, host_lead_s=DEMO_HOST_LEAD_S, truth=False) as sim:
+    with scripted_board(speed=speed, truth=False) as sim:  # the firmware's default 8 ms tick
         click.echo(f"simulated board up at {sim.url} (at most {speed:g} simulated s per wall s, pausing when the "
-                   f"host is silent for {DEMO_HOST_LEAD_S * 1e3:g} ms simulated)")
+                   f"host is silent for {sim.stats()['host_lead_s'] * 1e3:g} ms simulated)")
         with Board.connect(sim.url, reset=False) as board:
             g = board.get_params("global")
             cur = {ch: board.get_params("channel", ch) for ch in range(1, 5)}

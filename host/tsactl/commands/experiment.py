@@ -2,7 +2,9 @@
 
 Every subcommand runs on a board (``--port``) or on a simulated board it starts itself
 (``--sim``: TCS plant on channel 4, load ``--load-g``; the simulator also sets the load for
-``min-load``). Logs: ``time_s, turns, contraction_mm, setpoint_turns, effort_V`` + JSON sidecar.
+``min-load``; capped at ``--speed`` and paused while the host is silent, so the host keeps up).
+Every run's underruns are reported; a run that underran makes the command exit 1 unless
+``--allow-underruns``. Logs: ``time_s, turns, contraction_mm, setpoint_turns, effort_V`` + JSON sidecar.
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ from typing import Any
 import click
 
 from tsactl.commands._link_options import EXIT_BAD_FILE, connect, fail, handle_errors
+
+#: exit status of a command whose run underran (as `tsactl demo`)
+EXIT_UNDERRUN = 1
 
 
 def session_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -45,6 +50,17 @@ def session_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      help="Host lease (default: 10000 with --sim, else the board's own)."),
         click.option("--pipeline", type=click.IntRange(1, 2), default=None,
                      help="Stream commands in flight (default: 2 with --sim, else 1; see tsactl run --pipeline)."),
+        click.option("--speed", type=click.FloatRange(0, 1000), default=None,
+                     help="--sim: at most this many simulated seconds per wall second (default: 500 rows per wall "
+                          "second, 8 at the 16 ms tick; 0: as fast as the host allows, with --host-lead-ms 0 the "
+                          "unpaced board of earlier versions)."),
+        click.option("--realtime", is_flag=True, help="--sim: run at wall-clock speed (the same as --speed 1)."),
+        click.option("--host-lead-ms", "host_lead_ms", type=click.FloatRange(0, 3_600_000), default=None,
+                     help="--sim: pause the simulator while the host has sent nothing for this long, simulated ms "
+                          "(default: one stream frame's rows, 5 ticks; 0: never pause)."),
+        click.option("--allow-underruns", is_flag=True,
+                     help="Accept runs in which the device found its setpoint ring empty (reported, exit 0); "
+                          "by default such a run makes the command exit 1."),
         click.option("--quiet", "-q", is_flag=True, help="No progress display."),
     ]
     for opt in reversed(opts):
@@ -55,23 +71,33 @@ def session_options(f: Callable[..., Any]) -> Callable[..., Any]:
 @contextlib.contextmanager
 def open_session(port: str | None, sim: bool, load_g: float, string_seed: int, channel: int, baud: int,
                  reset: bool | None, boot_timeout_s: float, reply_timeout_s: float, tick_period_us: int | None,
-                 lease_timeout_ms: int | None, pipeline: int | None, plant: str = "tcs") -> Iterator[Any]:
-    from tsactl.experiments import TcsSession  # noqa: PLC0415
+                 lease_timeout_ms: int | None, pipeline: int | None, speed: float | None = None,
+                 realtime: bool = False, host_lead_ms: float | None = None, plant: str = "tcs") -> Iterator[Any]:
+    from tsactl.experiments import SIM_TICK_PERIOD_US, TcsSession  # noqa: PLC0415
 
     if sim == (port is not None):
         raise click.UsageError("give exactly one of --port (a board) or --sim (a simulated board)")
+    if not sim and (speed is not None or realtime or host_lead_ms is not None):
+        raise click.UsageError("--speed, --realtime and --host-lead-ms pace the simulated board: they need --sim "
+                               "(a board on --port runs at its own speed)")
+    if realtime and speed is not None and speed != 1:
+        raise click.UsageError(f"--realtime means --speed 1; got --speed {speed:g} too")
     with contextlib.ExitStack() as stack:
         board_sim = None
         url = port
         if sim:
-            from tsactl.sim import SimulatedBoard  # noqa: PLC0415
+            from tsactl.sim import scripted_board  # noqa: PLC0415
 
+            pacing = {"speed": 1.0 if realtime else speed,  # None: tsactl.sim.scripted_speed(tick)
+                      "tick_period_s": (tick_period_us or SIM_TICK_PERIOD_US) * 1e-6,
+                      "host_lead_s": None if host_lead_ms is None else host_lead_ms * 1e-3}
             if plant == "tcs":
-                board_sim = stack.enter_context(SimulatedBoard(channel_plants={channel - 1: "tcs"}, tcs_load_g=load_g,
-                                                               truth_rate_hz=200.0,
+                board_sim = stack.enter_context(scripted_board(**pacing, channel_plants={channel - 1: "tcs"},
+                                                               tcs_load_g=load_g, truth_rate_hz=200.0,
                                                                params={channel - 1: {"seed": float(string_seed)}}))
             else:
-                board_sim = stack.enter_context(SimulatedBoard(channel_plants={channel - 1: plant}, truth_rate_hz=100.0))
+                board_sim = stack.enter_context(scripted_board(**pacing, channel_plants={channel - 1: plant},
+                                                               truth_rate_hz=100.0))
             url = board_sim.url
         board = stack.enter_context(connect(url, baud, reset, boot_timeout_s, reply_timeout_s))
         from tsactl.experiments import finger_sensor_field  # noqa: PLC0415
@@ -85,8 +111,51 @@ def _session_kwargs(kw: dict[str, Any], default_channel: int = 4) -> dict[str, A
     if kw.get("channel") is None:
         kw["channel"] = default_channel
     keys = ("port", "sim", "load_g", "string_seed", "channel", "baud", "reset", "boot_timeout_s", "reply_timeout_s",
-            "tick_period_us", "lease_timeout_ms", "pipeline")
+            "tick_period_us", "lease_timeout_ms", "pipeline", "speed", "realtime", "host_lead_ms")
     return {k: kw.pop(k) for k in keys}
+
+
+def run_report(session: Any) -> dict[str, Any]:
+    """Every recorded run's underruns, the moves' between them and (--sim) the simulator's pacing:
+    the ``runs`` part of each command's JSON. Call it while the session is open."""
+    runs = [{"name": name, "underruns": n} for name, n in session.run_underruns]
+    out: dict[str, Any] = {"runs": runs, "underruns_total": sum(r["underruns"] for r in runs),
+                           "move_underruns": session.move_underruns}
+    if session.sim is not None:
+        from tsactl.sim import SimulatorError, pacing_stats  # noqa: PLC0415
+
+        with contextlib.suppress(SimulatorError):  # a Ctrl-C in a terminal stops the harness too
+            out["simulator"] = pacing_stats(session.sim)
+    return out
+
+
+def pacing_text(report: dict[str, Any]) -> str:
+    """One line: runs, underruns, and how the simulator was paced."""
+    text = (f"{len(report['runs'])} run(s), {report['underruns_total']} underrun ticks"
+            + (f" (moves between runs: {report['move_underruns']})" if report["move_underruns"] else ""))
+    p = report.get("simulator")
+    if p:
+        cap = f"at most {p['speed_cap']:g} simulated s per wall s" if p["speed_cap"] else "uncapped"
+        text += (f"; simulator {cap}, {p['sim_s']:.1f} s simulated in {p['wall_s']:.1f} s wall, paused for the host "
+                 f"{p['host_pauses']} times ({p['host_paused_wall_s']:.1f} s wall, lead {p['host_lead_s'] * 1e3:g} ms)")
+    return text
+
+
+def check_underruns(report: dict[str, Any], allow: bool) -> None:
+    """Exit EXIT_UNDERRUN naming each run that found the ring empty, unless ``allow``: such a run
+    did not play its schedule (the device held a row while it waited)."""
+    bad = [r for r in report["runs"] if r["underruns"]]
+    if not bad:
+        return
+    what = "; ".join(f"{r['name']}: {r['underruns']} underrun ticks" for r in bad)
+    if allow:
+        click.echo(f"warning: the device ran out of setpoints ({what}); accepted (--allow-underruns)", err=True)
+        return
+    p = report.get("simulator")
+    hint = (f"the host did not keep up with the simulator at --speed {p['speed_cap']:g}; try a lower --speed"
+            if p else "the host did not keep up with the board; try a longer --tick-us")
+    fail(EXIT_UNDERRUN, f"the device ran out of setpoints in {len(bad)} of {len(report['runs'])} runs ({what}): {hint}, "
+                        "or accept them with --allow-underruns")
 
 
 def experiment_errors(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -125,21 +194,24 @@ def _default_log(kind: str) -> Path:
 
 def _record(kw: dict[str, Any], traj: Any, name: str, log: Path | None, as_json: bool) -> None:
     quiet = kw.pop("quiet") or as_json
+    allow = kw.pop("allow_underruns")
     with open_session(**_session_kwargs(kw)) as session:
         with progress_bar(f"{name}: {traj.description}", quiet, "s device time") as bar:
             rec = session.run(traj, name, progress=bar)
         session.move_to(0.0)
+        report = run_report(session)
     path = rec.write(log or _default_log(name))
     out = {"log": str(path), "sidecar": str(path) + ".json", "rows": int(rec.time_s.size),
            "contraction_source": rec.contraction_source, "underruns": rec.meta["underruns"],
            "max_turns": float(rec.turns.max()) if rec.turns.size else None,
-           "max_contraction_mm": float(rec.contraction_mm.max()) if rec.turns.size else None}
+           "max_contraction_mm": float(rec.contraction_mm.max()) if rec.turns.size else None, **report}
     if as_json:
         click.echo(json.dumps(out, indent=1))
     else:
         click.echo(f"{name}: {out['rows']} rows, up to {out['max_turns']:.2f} turns and {out['max_contraction_mm']:.2f} mm; "
                    f"{out['underruns']} underruns\ncontraction from {rec.contraction_source}\n"
-                   f"log: {path} (+ .json); identify with: tsactl identify tcs {path}")
+                   f"log: {path} (+ .json); identify with: tsactl identify tcs {path}\n{pacing_text(report)}")
+    check_underruns(report, allow)
 
 
 @click.group("experiment")
@@ -220,6 +292,7 @@ def train_cmd(cycles: int, max_turns: float, rate_rev_s: float, state_path: Path
     from tsactl.experiments import ExperimentError, TrainState, train  # noqa: PLC0415
 
     quiet = kw.pop("quiet") or as_json
+    allow = kw.pop("allow_underruns")
     if state_path.exists() and not restart:
         state = TrainState.load(state_path)
         if (abs(state.max_turns - max_turns) > 1e-9 or abs(state.rate_rev_s - rate_rev_s) > 1e-9):
@@ -244,9 +317,10 @@ def train_cmd(cycles: int, max_turns: float, rate_rev_s: float, state_path: Path
                 stop.set()
         if not stop.is_set():
             session.move_to(0.0)
+        report = run_report(session)
     out = {"state": str(state_path), "cycles_done": state.cycles_done, "cycles_total": state.cycles_total,
            "resumed_at": resumed, "complete": state.cycles_done >= state.cycles_total,
-           "peak_contraction_mm": state.peak_contraction_mm, "return_mm": state.return_mm}
+           "peak_contraction_mm": state.peak_contraction_mm, "return_mm": state.return_mm, **report}
     if as_json:
         click.echo(json.dumps(out, indent=1))
     else:
@@ -255,6 +329,7 @@ def train_cmd(cycles: int, max_turns: float, rate_rev_s: float, state_path: Path
         if state.peak_contraction_mm:
             click.echo(f"last cycle: peak contraction {state.peak_contraction_mm[-1]:.2f} mm, "
                        f"{state.return_mm[-1]:.2f} mm left after untwisting")
+        click.echo(f"this session: {pacing_text(report)}")
     slack = [r for r in state.return_mm if abs(r) > SLACK_WARNING_MM]
     if slack:  # ch. 5.2.1: training needs a sufficiently taut string
         click.echo(f"warning: {len(slack)} of {len(state.return_mm)} cycles did not return to the initial length "
@@ -263,6 +338,7 @@ def train_cmd(cycles: int, max_turns: float, rate_rev_s: float, state_path: Path
     if stop.is_set():
         click.echo(f"interrupted: {state.cycles_done} cycles done; run the same command to resume", err=True)
         raise SystemExit(130)
+    check_underruns(report, allow)
 
 
 @experiment.command("min-load")
@@ -286,6 +362,7 @@ def min_load_cmd(start_g: float, step_g: float, max_g: float, twist_turns: float
     from tsactl.experiments import min_load  # noqa: PLC0415
 
     kw.pop("quiet")
+    allow = kw.pop("allow_underruns")
     with open_session(**_session_kwargs(kw)) as session:
         if session.sim is not None:
             setter = session.set_load
@@ -308,7 +385,8 @@ def min_load_cmd(start_g: float, step_g: float, max_g: float, twist_turns: float
                           rate_rev_s=rate_rev_s, tolerance_mm=tolerance_mm, judge=judge, on_trial=report)
         # the simulated string's own minimum (the plant's truth), to compare the search with
         true_g = session.sim.plant_params(session.channel - 1).get("min_taut_load_g") if session.sim else None
-    out = {"min_load_g": result.load_g, "trials": [t.__dict__ for t in result.trials]}
+        report = run_report(session)
+    out = {"min_load_g": result.load_g, "trials": [t.__dict__ for t in result.trials], **report}
     if true_g is not None:
         out["simulated_min_taut_load_g"] = true_g
     if as_json:
@@ -319,6 +397,9 @@ def min_load_cmd(start_g: float, step_g: float, max_g: float, twist_turns: float
         click.echo(f"minimum taut load: {result.load_g:g} g (train at it: tsactl experiment train)")
     if true_g is not None and not as_json:
         click.echo(f"(the simulated string's true minimum taut load: {true_g:.1f} g)")
+    if not as_json:
+        click.echo(pacing_text(report))
+    check_underruns(report, allow)
     if result.load_g is None:
         raise SystemExit(1)
 
@@ -340,11 +421,13 @@ def tcs_e2e_cmd(out_dir: Path, rate_rev_s: float, low_turns: float, high_turns: 
     from tsactl.experiments import e2e_table, tcs_e2e  # noqa: PLC0415
 
     quiet = kw.pop("quiet") or as_json
+    allow = kw.pop("allow_underruns")
     load = kw["load_g"]
     with open_session(**_session_kwargs(kw)) as session:
         r = tcs_e2e(session, out_dir, low_turns=low_turns, high_turns=high_turns, rate_rev_s=rate_rev_s,
                     progress=None if quiet else (lambda m: click.echo(m, err=True)))
         where = "simulated board" if session.sim is not None else "board"
+        report = run_report(session)
     if as_json:
         click.echo(json.dumps({"identification_rms_mm": r.identification_rms_mm, "validation_rms_mm": r.validation_rms_mm,
                                "tracking_rms_mm": r.tracking_rms_mm, "tracking_range_mm": r.tracking_range_mm,
@@ -352,8 +435,9 @@ def tcs_e2e_cmd(out_dir: Path, rate_rev_s: float, low_turns: float, high_turns: 
                                "logs": {k: str(v) for k, v in r.logs.items()}, "tracking_setpoints": r.tracking_setpoints,
                                "device_hold_desired_mm": r.device_hold_desired_mm,
                                "device_hold_measured_mm": r.device_hold_measured_mm,
-                               "device_hold_rms_mm": r.device_hold_rms_mm},
+                               "device_hold_rms_mm": r.device_hold_rms_mm, **report},
                               indent=1))
+        check_underruns(report, allow)
         return
     load_text = f"{load:g} g, " if where == "simulated board" else ""
     click.echo(f"TCS ch. 7 protocols on the {where} ({load_text}{rate_rev_s:g} rev/s, {low_turns:g}-{high_turns:g} "
@@ -363,6 +447,8 @@ def tcs_e2e_cmd(out_dir: Path, rate_rev_s: float, low_turns: float, high_turns: 
         click.echo(f"{name:<44} {ours:>16} {seed:>13}")
     click.echo(f"tracking setpoints: {r.tracking_setpoints}")
     click.echo("logs: " + ", ".join(str(p) for p in r.logs.values()))
+    click.echo(pacing_text(report))
+    check_underruns(report, allow)
 
 
 @experiment.command("finger-e2e")
@@ -381,20 +467,25 @@ def finger_e2e_cmd(out_dir: Path, levels: int, as_json: bool, **kw: Any) -> None
     from tsactl.experiments import finger_e2e, finger_e2e_table  # noqa: PLC0415
 
     quiet = kw.pop("quiet") or as_json
+    allow = kw.pop("allow_underruns")
     with open_session(**_session_kwargs(kw, default_channel=1), plant="finger") as session:
         r = finger_e2e(session, out_dir, levels=levels, progress=None if quiet else (lambda m: click.echo(m, err=True)))
         where = "simulated board" if session.sim is not None else "board"
+        report = run_report(session)
     if as_json:
         click.echo(json.dumps({"identification_rms_deg": r.identification_rms_deg, "validation_rms_deg": r.validation_rms_deg,
                                "tracking_rms_deg": r.tracking_rms_deg, "tracking_unreachable": r.tracking_unreachable,
                                "tracking": {k: dataclasses.asdict(v) for k, v in r.tracking.items()},
-                               "levels": r.levels, "logs": {k: str(v) for k, v in r.logs.items()}}, indent=1))
+                               "levels": r.levels, "logs": {k: str(v) for k, v in r.logs.items()}, **report}, indent=1))
+        check_underruns(report, allow)
         return
     click.echo(f"finger (ch. 3.5.1) on the {where}: L = {r.levels}, plane [0, 26] turns")
     click.echo(f"{'figure':<48} {where:>16} {'dissertation':>13}")
     for name, ours, seed in finger_e2e_table(r):
         click.echo(f"{name:<48} {ours:>16} {seed:>13}")
     click.echo("logs: " + ", ".join(str(p) for p in r.logs.values()))
+    click.echo(pacing_text(report))
+    check_underruns(report, allow)
 
 
 def register(group: click.Group) -> None:
