@@ -231,15 +231,14 @@ def test_port_or_sim_is_required():
     assert r.exit_code == 2 and "--realtime means --speed 1; got --speed 3 too" in r.output
 
 
-def stalled_steps(board: SimulatedBoard, tmp_path: Path, *extra: str) -> tuple[int, dict, str]:
-    """`experiment steps` on ``board`` with the tsactl process stopped (SIGSTOP, a host the OS
-    deschedules) for 1 wall second in the middle of the stream: longer than the 63-row ring's
-    0.5 s of device time at the 8 ms tick at any simulator speed above 0.5x (a 60 s lease and a
-    10 s reply timeout outlast the stop). Returns (exit status, JSON, stderr)."""
+def stalled_steps(board: SimulatedBoard, tmp_path: Path, tick_us: int) -> tuple[int, dict, str]:
+    """`experiment steps` on ``board`` at a ``tick_us`` tick with the tsactl process stopped
+    (SIGSTOP, a host the OS deschedules) for 1 wall second in the middle of the stream (a 60 s
+    lease and a 10 s reply timeout outlast the stop). Returns (exit status, JSON, stderr)."""
     base = board.shaft_turns(3)
-    proc = subprocess.Popen([*TSACTL, "experiment", "steps", "--port", board.url, "--tick-us", "8000",
+    proc = subprocess.Popen([*TSACTL, "experiment", "steps", "--port", board.url, "--tick-us", str(tick_us),
                              "--lease-ms", "60000", "--timeout", "10", "--stop", "4", "--step", "2", "--pause-s", "1.5",
-                             "--log", str(tmp_path / "stalled.csv"), "--json", *extra],
+                             "--log", str(tmp_path / "stalled.csv"), "--json"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120  # a hang guard only
@@ -258,9 +257,10 @@ def stalled_steps(board: SimulatedBoard, tmp_path: Path, *extra: str) -> tuple[i
 
 def test_a_stalled_host_underruns_an_unpaced_board_and_the_command_says_so(tmp_path):
     """Unpaced (no cap, no host lead: the simulator runs on while the host is stopped) the ring
-    runs dry: the command prints its JSON with the count, then exits 1 naming the run."""
+    runs dry: the command prints its JSON with the count, then exits 1 naming the run. The 1 s
+    stop is longer than the 63-row ring's 0.5 s at the 8 ms tick at any simulator speed above 0.5x."""
     with scripted_board(speed=0, host_lead_s=0, elf=ELF, channel_plants={3: "tcs"}, truth=False) as board:
-        code, out, err = stalled_steps(board, tmp_path)
+        code, out, err = stalled_steps(board, tmp_path, 8000)
     assert code == 1, err
     assert out["underruns"] > 0 and out["runs"] == [{"name": "steps", "underruns": out["underruns"]}]
     assert (f"the device ran out of setpoints in 1 of 1 runs (steps: {out['underruns']} underrun ticks)" in err
@@ -283,9 +283,9 @@ def test_allow_underruns_accepts_them_with_a_warning(capsys):
 
 def test_a_stalled_host_costs_a_paced_board_wall_time_not_underruns(sim, tmp_path):
     """The same stall on the paced board: the simulator waits for the silent host (a pause
-    counted), the ring never runs dry."""
+    counted), the ring never runs dry (at the tick the board is paced for)."""
     pauses0 = sim.stats()["host_pauses"]
-    code, out, err = stalled_steps(sim, tmp_path)
+    code, out, err = stalled_steps(sim, tmp_path, int(TICK_S * 1e6))
     assert code == 0, err
     assert out["underruns"] == 0 and out["underruns_total"] == 0 and out["move_underruns"] == 0
     assert sim.stats()["host_pauses"] > pauses0
