@@ -685,31 +685,87 @@ typedef struct {
     uint8_t below, above;
 } probe_memo_t;
 
+#if defined(__AVR__) && defined(__GNUC__)
+/* The straddle step's product in asm: x = mul_frac_unsigned(u, f) (the same bits as the C), with
+ * t and z two scratch registers; u, x four-byte operands, f two-byte. Clobbers r0 and r1 (r1
+ * cleared again). */
+#define MULFRAC_ASM(u, x, f, t, z)                                                                 \
+    "clr %[" #z "]\n\t"                                                                            \
+    "mul %A[" #u "], %A[" #f "]\n\t"                                                               \
+    "mov %[" #t "], r1\n\t"                                                                        \
+    "mul %B[" #u "], %B[" #f "]\n\t"                                                               \
+    "movw %A[" #x "], r0\n\t"                                                                      \
+    "mul %D[" #u "], %B[" #f "]\n\t"                                                               \
+    "movw %C[" #x "], r0\n\t"                                                                      \
+    "mul %A[" #u "], %B[" #f "]\n\t"                                                               \
+    "add %[" #t "], r0\n\t"                                                                        \
+    "adc %A[" #x "], r1\n\t"                                                                       \
+    "adc %B[" #x "], %[" #z "]\n\t"                                                                \
+    "adc %C[" #x "], %[" #z "]\n\t"                                                                \
+    "adc %D[" #x "], %[" #z "]\n\t"                                                                \
+    "mul %B[" #u "], %A[" #f "]\n\t"                                                               \
+    "add %[" #t "], r0\n\t"                                                                        \
+    "adc %A[" #x "], r1\n\t"                                                                       \
+    "adc %B[" #x "], %[" #z "]\n\t"                                                                \
+    "adc %C[" #x "], %[" #z "]\n\t"                                                                \
+    "adc %D[" #x "], %[" #z "]\n\t"                                                                \
+    "mul %C[" #u "], %A[" #f "]\n\t"                                                               \
+    "add %A[" #x "], r0\n\t"                                                                       \
+    "adc %B[" #x "], r1\n\t"                                                                       \
+    "adc %C[" #x "], %[" #z "]\n\t"                                                                \
+    "adc %D[" #x "], %[" #z "]\n\t"                                                                \
+    "mul %C[" #u "], %B[" #f "]\n\t"                                                               \
+    "add %B[" #x "], r0\n\t"                                                                       \
+    "adc %C[" #x "], r1\n\t"                                                                       \
+    "adc %D[" #x "], %[" #z "]\n\t"                                                                \
+    "mul %D[" #u "], %A[" #f "]\n\t"                                                               \
+    "add %B[" #x "], r0\n\t"                                                                       \
+    "adc %C[" #x "], r1\n\t"                                                                       \
+    "adc %D[" #x "], %[" #z "]\n\t"                                                                \
+    "clr r1\n\t"                                                                                   \
+    "lsl %[" #t "]\n\t"                                                                            \
+    "adc %A[" #x "], r1\n\t"                                                                       \
+    "adc %B[" #x "], r1\n\t"                                                                       \
+    "adc %C[" #x "], r1\n\t"                                                                       \
+    "adc %D[" #x "], r1\n\t"                                                                       \
+    "mov %[" #t "], %B[" #x "]\n\t" /* x + (x + 2^15) / 2^16, in place */                          \
+    "lsl %[" #t "]\n\t"                                                                            \
+    "adc %A[" #x "], %C[" #x "]\n\t"                                                               \
+    "adc %B[" #x "], %D[" #x "]\n\t"                                                               \
+    "adc %C[" #x "], r1\n\t"                                                                       \
+    "adc %D[" #x "], r1\n\t"
+/* memo field offsets for the asm stores */
+_Static_assert(offsetof(probe_memo_t, below_value) == 0 && offsetof(probe_memo_t, above_value) == 4 &&
+                   offsetof(probe_memo_t, below) == 8 && offsetof(probe_memo_t, above) == 9,
+               "probe_memo_t layout used by the bisections' asm");
+#endif
+
 /* Smallest row node r in [lo, hi] whose value g(r) = lerp(node(r, cy), node(r, cy + 1), fy) reaches
  * the target (hi when none below does); col = &everett[cy], so node(r, cy) = col[row_start(r)].
  * g rises with r and node(r, cy + 1) <= g(r) <= node(r, cy) (for cy >= m, or fy = 0: g = node(r, cy)),
  * so one bisection over g decides most probes by the two table values alone (node(r, cy) below the
  * target: g is too; node(r, cy + 1) reaching it: g does) and computes g only where they straddle
- * the target; those values are kept for the solve. 8-bit indices (the AVR's native width). */
+ * the target; those values are kept for the solve. 8-bit indices (the AVR's native width). On
+ * the AVR the whole loop is one asm block (the same decisions and arithmetic as the C below,
+ * ~30-50 cycles a table-decided probe against gcc's ~80, ~110 a straddle step). */
 NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_t cy1, int32_t target, uint16_t fy,
                               probe_memo_t *memo)
 {
     memo->below = memo->above = 255u;
-    for (;;) {
-        uint8_t r;
-        int32_t n0, n1, g;
 #if defined(__AVR__) && defined(__GNUC__)
-        /* The probes the two table values decide, as the C below (~30-50 cycles a probe, gcc's
-         * ~80); leaves the loop done (lo >= hi) or at a probe r whose values n0, n1 straddle. */
-        uint8_t k, fy_zero = (uint8_t)(fy == 0);
+    {
+        uint8_t r, k;
+        int32_t n0, n1;
         __asm__ volatile(
             "1:\n\t"
             "cp %[lo], %[hi]\n\t"
-            "brsh 4f\n\t"
-            "mov %[r], %[lo]\n\t"          /* r = (lo + hi) / 2 */
+            "brlo 10f\n\t"
+            "rjmp 9f\n\t"                    /* lo >= hi: done */
+            "10:\n\t"
+            "mov %[r], %[lo]\n\t"            /* r = (lo + hi) / 2 */
             "add %[r], %[hi]\n\t"
             "lsr %[r]\n\t"
-            "mov %[k], %[r]\n\t"           /* Z = col + 4 row_start(r) = col + 2 r (r - 1) */
+            "mov %[k], %[r]\n\t"             /* Z = col + 4 row_start(r) = col + 2 r (r - 1) */
             "dec %[k]\n\t"
             "mul %[r], %[k]\n\t"
             "movw r30, r0\n\t"
@@ -727,13 +783,14 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_
             "cpc %C[n0], %C[t]\n\t"
             "cpc %D[n0], %D[t]\n\t"
             "brge 2f\n\t"
-            "mov %[lo], %[r]\n\t"          /* n0 < target: lo = r + 1 */
+            "mov %[lo], %[r]\n\t"            /* n0 < target: lo = r + 1 */
             "inc %[lo]\n\t"
             "rjmp 1b\n\t"
             "2:\n\t"
-            "tst %[fyz]\n\t"
-            "brne 3f\n\t"
-            "clr %A[n1]\n\t"               /* n1 = cy1 < r ? col[row_start(r) + 1] : 0 */
+            "cp %A[fy], r1\n\t"              /* fy = 0: g = n0, hi = r */
+            "cpc %B[fy], r1\n\t"
+            "breq 3f\n\t"
+            "clr %A[n1]\n\t"                 /* n1 = cy1 < r ? col[row_start(r) + 1] : 0 */
             "clr %B[n1]\n\t"
             "clr %C[n1]\n\t"
             "clr %D[n1]\n\t"
@@ -748,21 +805,63 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_
             "cpc %B[n1], %B[t]\n\t"
             "cpc %C[n1], %C[t]\n\t"
             "cpc %D[n1], %D[t]\n\t"
-            "brlt 4f\n\t"                  /* straddle: leave with lo < hi */
+            "brlt 6f\n\t"
             "3:\n\t"
-            "mov %[hi], %[r]\n\t"          /* n1 >= target or fy = 0: hi = r */
+            "mov %[hi], %[r]\n\t"            /* n1 >= target: hi = r */
             "rjmp 1b\n\t"
-            "4:\n\t"
-            : [lo] "+r"(lo), [hi] "+r"(hi), [r] "=&r"(r), [k] "=&r"(k), [n0] "=&r"(n0), [n1] "=&r"(n1)
-            : [col] "r"(col), [t] "r"(target), [cy1] "r"(cy1), [fyz] "r"(fy_zero)
+            "6:\n\t"                         /* straddle: g = n0 - frac(n0 - n1, fy) */
+            "push %A[n0]\n\t"
+            "push %B[n0]\n\t"
+            "push %C[n0]\n\t"
+            "push %D[n0]\n\t"
+            "push %[cy1]\n\t"
+            "sub %A[n0], %A[n1]\n\t"
+            "sbc %B[n0], %B[n1]\n\t"
+            "sbc %C[n0], %C[n1]\n\t"
+            "sbc %D[n0], %D[n1]\n\t"
+            MULFRAC_ASM(n0, n1, fy, cy1, k)
+            "pop %[cy1]\n\t"
+            "pop %D[n0]\n\t"
+            "pop %C[n0]\n\t"
+            "pop %B[n0]\n\t"
+            "pop %A[n0]\n\t"
+            "sub %A[n0], %A[n1]\n\t"
+            "sbc %B[n0], %B[n1]\n\t"
+            "sbc %C[n0], %C[n1]\n\t"
+            "sbc %D[n0], %D[n1]\n\t"
+            "movw r30, %[memo]\n\t"
+            "cp %A[n0], %A[t]\n\t"
+            "cpc %B[n0], %B[t]\n\t"
+            "cpc %C[n0], %C[t]\n\t"
+            "cpc %D[n0], %D[t]\n\t"
+            "brlt 7f\n\t"
+            "std Z+4, %A[n0]\n\t"            /* g >= target: the above memo, hi = r */
+            "std Z+5, %B[n0]\n\t"
+            "std Z+6, %C[n0]\n\t"
+            "std Z+7, %D[n0]\n\t"
+            "std Z+9, %[r]\n\t"
+            "mov %[hi], %[r]\n\t"
+            "rjmp 1b\n\t"
+            "7:\n\t"
+            "st Z, %A[n0]\n\t"               /* g < target: the below memo, lo = r + 1 */
+            "std Z+1, %B[n0]\n\t"
+            "std Z+2, %C[n0]\n\t"
+            "std Z+3, %D[n0]\n\t"
+            "std Z+8, %[r]\n\t"
+            "mov %[lo], %[r]\n\t"
+            "inc %[lo]\n\t"
+            "rjmp 1b\n\t"
+            "9:\n\t"
+            : [lo] "+r"(lo), [hi] "+r"(hi), [r] "=&r"(r), [k] "=&r"(k), [n0] "=&r"(n0), [n1] "=&r"(n1),
+              [cy1] "+r"(cy1)
+            : [col] "r"(col), [t] "r"(target), [fy] "r"(fy), [memo] "r"(memo)
             : "r0", "r30", "r31", "memory");
-        if (lo >= hi) break;
+    }
 #else
-        const int32_t *row;
-        if (lo >= hi) break;
-        r = (uint8_t)((lo + hi) >> 1);
-        row = col + row_start(r);
-        n0 = row[0];
+    while (lo < hi) {
+        uint8_t r = (uint8_t)((lo + hi) >> 1);
+        const int32_t *row = col + row_start(r);
+        int32_t n0 = row[0], n1, g;
         if (n0 < target) {
             lo = (uint8_t)(r + 1);
             continue;
@@ -772,7 +871,6 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_
             hi = r;
             continue;
         }
-#endif
         g = n0 - (int32_t)mul_frac_unsigned((uint32_t)(n0 - n1), fy); /* lerp_counts(n0, n1, fy): n1 <= n0 */
         if (g >= target) {
             memo->above = r;
@@ -784,32 +882,34 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_
             lo = (uint8_t)(r + 1);
         }
     }
+#endif
     return hi;
 }
 
 /* Largest column node c in [lo, hi] whose value h(c) = lerp(node(rx, c), node(rx + 1, c), fx)
- * still reaches the target (lo when none above does); row0, row1: the table rows rx and rx + 1.
- * h falls with c and node(rx, c) <= h(c) <= node(rx + 1, c): as bisect_rows. */
+ * still reaches the target (lo when none above does); row0, row1: the table rows rx and rx + 1
+ * (row1 = row0 + rx entries). h falls with c and node(rx, c) <= h(c) <= node(rx + 1, c): as
+ * bisect_rows (one asm block on the AVR). */
 NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8_t lo, uint8_t hi, uint8_t rx,
                                  int32_t target, uint16_t fx, probe_memo_t *memo)
 {
     memo->below = memo->above = 255u;
-    for (;;) {
-        uint8_t c;
-        int32_t m0, m1, h;
 #if defined(__AVR__) && defined(__GNUC__)
-        /* as in bisect_rows: the probes the two table values decide (row1 = row0 + rx entries) */
-        uint8_t fx_top = (uint8_t)(fx == FRAC_TOP);
-        uint16_t row_bytes = (uint16_t)(4u * rx);
+    {
+        uint8_t c, k;
+        int32_t m0, m1;
+        (void)row0;
         __asm__ volatile(
             "1:\n\t"
             "cp %[lo], %[hi]\n\t"
-            "brsh 4f\n\t"
-            "mov %[c], %[lo]\n\t"          /* c = (lo + hi + 1) / 2 */
+            "brlo 10f\n\t"
+            "rjmp 9f\n\t"                    /* lo >= hi: done */
+            "10:\n\t"
+            "mov %[c], %[lo]\n\t"            /* c = (lo + hi + 1) / 2 */
             "sec\n\t"
             "adc %[c], %[hi]\n\t"
             "lsr %[c]\n\t"
-            "mov r30, %[c]\n\t"            /* Z = row1 + 4 c (c < 33) */
+            "mov r30, %[c]\n\t"              /* Z = row1 + 4 c (c < 33) */
             "lsl r30\n\t"
             "lsl r30\n\t"
             "clr r31\n\t"
@@ -824,20 +924,25 @@ NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8
             "cpc %C[m1], %C[t]\n\t"
             "cpc %D[m1], %D[t]\n\t"
             "brge 2f\n\t"
-            "mov %[hi], %[c]\n\t"          /* m1 < target: hi = c - 1 */
+            "mov %[hi], %[c]\n\t"            /* m1 < target: hi = c - 1 */
             "dec %[hi]\n\t"
             "rjmp 1b\n\t"
             "2:\n\t"
-            "tst %[fxt]\n\t"
-            "brne 3f\n\t"
-            "clr %A[m0]\n\t"               /* m0 = c < rx ? row0[c] : 0 */
+            "mov %[k], %A[fx]\n\t"           /* fx = 65535: h = m1, lo = c */
+            "and %[k], %B[fx]\n\t"
+            "com %[k]\n\t"
+            "breq 3f\n\t"
+            "clr %A[m0]\n\t"                 /* m0 = c < rx ? row0[c] : 0, row0 = row1 - 4 rx bytes */
             "clr %B[m0]\n\t"
             "clr %C[m0]\n\t"
             "clr %D[m0]\n\t"
             "cp %[c], %[rx]\n\t"
             "brsh 5f\n\t"
-            "sub r30, %A[rb]\n\t"
-            "sbc r31, %B[rb]\n\t"
+            "mov %[k], %[rx]\n\t"
+            "lsl %[k]\n\t"
+            "lsl %[k]\n\t"
+            "sub r30, %[k]\n\t"
+            "sbc r31, r1\n\t"
             "ld %A[m0], Z\n\t"
             "ldd %B[m0], Z+1\n\t"
             "ldd %C[m0], Z+2\n\t"
@@ -847,20 +952,62 @@ NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8
             "cpc %B[m0], %B[t]\n\t"
             "cpc %C[m0], %C[t]\n\t"
             "cpc %D[m0], %D[t]\n\t"
-            "brlt 4f\n\t"                  /* straddle: leave with lo < hi */
+            "brlt 6f\n\t"
             "3:\n\t"
-            "mov %[lo], %[c]\n\t"          /* m0 >= target or fx = 1: lo = c */
+            "mov %[lo], %[c]\n\t"            /* m0 >= target: lo = c */
             "rjmp 1b\n\t"
-            "4:\n\t"
-            : [lo] "+r"(lo), [hi] "+r"(hi), [c] "=&r"(c), [m0] "=&r"(m0), [m1] "=&r"(m1)
-            : [row1] "r"(row1), [rb] "r"(row_bytes), [t] "r"(target), [rx] "r"(rx), [fxt] "r"(fx_top)
-            : "r30", "r31", "memory");
-        (void)row0;
-        if (lo >= hi) break;
+            "6:\n\t"                         /* straddle: h = m0 + frac(m1 - m0, fx) */
+            "push %A[m0]\n\t"
+            "push %B[m0]\n\t"
+            "push %C[m0]\n\t"
+            "push %D[m0]\n\t"
+            "push %[rx]\n\t"
+            "sub %A[m1], %A[m0]\n\t"
+            "sbc %B[m1], %B[m0]\n\t"
+            "sbc %C[m1], %C[m0]\n\t"
+            "sbc %D[m1], %D[m0]\n\t"
+            MULFRAC_ASM(m1, m0, fx, rx, k)
+            "pop %[rx]\n\t"
+            "pop %D[m1]\n\t"
+            "pop %C[m1]\n\t"
+            "pop %B[m1]\n\t"
+            "pop %A[m1]\n\t"
+            "add %A[m1], %A[m0]\n\t"
+            "adc %B[m1], %B[m0]\n\t"
+            "adc %C[m1], %C[m0]\n\t"
+            "adc %D[m1], %D[m0]\n\t"
+            "movw r30, %[memo]\n\t"
+            "cp %A[m1], %A[t]\n\t"
+            "cpc %B[m1], %B[t]\n\t"
+            "cpc %C[m1], %C[t]\n\t"
+            "cpc %D[m1], %D[t]\n\t"
+            "brlt 7f\n\t"
+            "std Z+4, %A[m1]\n\t"            /* h >= target: the above memo, lo = c */
+            "std Z+5, %B[m1]\n\t"
+            "std Z+6, %C[m1]\n\t"
+            "std Z+7, %D[m1]\n\t"
+            "std Z+9, %[c]\n\t"
+            "mov %[lo], %[c]\n\t"
+            "rjmp 1b\n\t"
+            "7:\n\t"
+            "st Z, %A[m1]\n\t"               /* h < target: the below memo, hi = c - 1 */
+            "std Z+1, %B[m1]\n\t"
+            "std Z+2, %C[m1]\n\t"
+            "std Z+3, %D[m1]\n\t"
+            "std Z+8, %[c]\n\t"
+            "mov %[hi], %[c]\n\t"
+            "dec %[hi]\n\t"
+            "rjmp 1b\n\t"
+            "9:\n\t"
+            : [lo] "+r"(lo), [hi] "+r"(hi), [c] "=&r"(c), [k] "=&r"(k), [m0] "=&r"(m0), [m1] "=&r"(m1),
+              [rx] "+r"(rx)
+            : [row1] "r"(row1), [t] "r"(target), [fx] "r"(fx), [memo] "r"(memo)
+            : "r0", "r30", "r31", "memory");
+    }
 #else
-        if (lo >= hi) break;
-        c = (uint8_t)((lo + hi + 1) >> 1);
-        m1 = row1[c];
+    while (lo < hi) {
+        uint8_t c = (uint8_t)((lo + hi + 1) >> 1);
+        int32_t m1 = row1[c], m0, h;
         if (m1 < target) {
             hi = (uint8_t)(c - 1);
             continue;
@@ -870,7 +1017,6 @@ NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8
             lo = c;
             continue;
         }
-#endif
         h = m0 + (int32_t)mul_frac_unsigned((uint32_t)(m1 - m0), fx); /* lerp_counts(m0, m1, fx): m0 <= m1 */
         if (h >= target) {
             memo->above = c;
@@ -882,6 +1028,7 @@ NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8
             hi = (uint8_t)(c - 1);
         }
     }
+#endif
     return lo;
 }
 
