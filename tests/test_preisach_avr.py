@@ -119,3 +119,20 @@ def test_algorithm1_equals_host(results: tuple[bp.DeviceResults, bp.DeviceResult
     # Algorithm 1 and the exact inverse answer the same reachable targets about alike (its fit error).
     ok = (d.alg1_status == lib.TSA_OK) & (d.inverse_status[: d.alg1_status.size] == lib.TSA_OK)
     assert np.median(np.abs(d.alg1_inputs[ok] - d.inverse_inputs[: d.alg1_status.size][ok])) < 0.05
+
+
+def test_integer_core_gives_the_same_bits_on_identical_planes(results: tuple[bp.DeviceResults, bp.DeviceResults]) -> None:
+    """The exact phase: planes without libm in their making (uniform random densities), so both
+    builds hold the same table (checksum) and, input by input, the same states. There the integer
+    core (on the AVR its bisections are assembly, on the host C) must give the same status,
+    position and segment bounds, bit for bit, for every random target, and the states after
+    applying them the same prefix outputs."""
+    device, host = results
+    assert len(device.exact) == 6
+    for d, h in zip(device.exact, host.exact):
+        assert (d.levels, d.sign_case, d.table_checksum) == (h.levels, h.sign_case, h.table_checksum)
+        for name in ("status", "cells", "fractions", "bound_lo", "bound_hi", "top_outputs"):
+            np.testing.assert_array_equal(getattr(d, name), getattr(h, name), err_msg=f"L={d.levels} {name}")
+        ok = d.status == lib.TSA_OK
+        assert 0.5 * ok.size < ok.sum() < ok.size  # reachable and unreachable targets both occur
+        assert np.unique(d.cells[ok]).size > d.levels // 2  # the targets spread over the plane

@@ -34,6 +34,7 @@ F_CPU_HZ = 16_000_000
 ID_STEP, ID_OUTPUT, ID_INVERSE, ID_RECOMPUTE, ID_TABLE_INIT = 10, 14, 18, 22, 26
 ID_ALG1, ID_INVERSE_ON_ALG1_TARGETS, ID_INVERSE_FULL_STACK, ID_STEP_SLOW = 30, 31, 34, 38
 ID_CORE, ID_CORE_FULL_STACK, ID_COUNTS_OF = 42, 46, 50  # integer core (the firmware's tick path)
+ID_CORE_EXACT = 54  # integer core on bit-identical planes (uniform random densities), 54 + j
 CONFIG_NAMES = ["L=15", "L=20", "L=30", "L=20 case 2"]
 
 
@@ -41,6 +42,21 @@ def _program_constants() -> dict[str, int]:
     """The #define sizes of the AVR program (one source of truth for the stream layout)."""
     text = (ROOT / AVR_PROGRAM).read_text()
     return {k: int(v) for k, v in re.findall(r"^#define (N_\w+|ALG1_CONFIG) (\d+)", text, re.M)}
+
+
+@dataclass
+class ExactPlaneResult:
+    """The integer core on a plane both builds hold bit-identical (the program's exact phase)."""
+
+    levels: int
+    sign_case: int
+    table_checksum: int
+    status: np.ndarray
+    cells: np.ndarray
+    fractions: np.ndarray
+    bound_lo: np.ndarray
+    bound_hi: np.ndarray
+    top_outputs: np.ndarray  # the top's prefix output (counts) after applying each position
 
 
 @dataclass
@@ -83,6 +99,7 @@ class DeviceResults:
     table_bytes: int
     state_bytes: int
     configs: list[DeviceConfigResult]
+    exact: list[ExactPlaneResult] = field(default_factory=list)
 
 
 def parse_results(data: bytes) -> DeviceResults:
@@ -137,9 +154,16 @@ def parse_results(data: bytes) -> DeviceResults:
             *[np.array([f[i] for f in full], dtype) for i, dtype in
               enumerate((np.uint8, np.uint8, np.float32, np.uint8, np.uint8, np.uint16, np.float32, np.float32))],
             np.array(slow, np.float32), np.array(slow_re, np.float32)))
+    exact = []
+    for _ in range(c["N_EXACT_CONFIGS"]):
+        levels, case, checksum = take("<BBI")
+        recs = [take("<BBHBBi") for _ in range(c["N_EXACT"])]
+        cols = [np.array([r[i] for r in recs], dtype) for i, dtype in
+                enumerate((np.uint8, np.uint8, np.uint16, np.uint8, np.uint8, np.int32))]
+        exact.append(ExactPlaneResult(levels, case, checksum, *cols))
     if pos != len(data):
         raise ValueError(f"result stream has {len(data) - pos} bytes after the last configuration")
-    return DeviceResults(table_bytes, state_bytes, configs)
+    return DeviceResults(table_bytes, state_bytes, configs, exact)
 
 
 def run_device() -> models_bench.SimavrRun:
@@ -200,6 +224,11 @@ def device_results() -> list[dict]:
         # table up to its last used Everett node (header, 33 node inputs, L (L + 1) / 2 nodes) + state
         used = pr.c_sizes(cfg.levels)["table_used_at_L"]
         add(f"{cfg_name} RAM per channel, table entries used + state", used + res.state_bytes, "B")
+    for j, plane in enumerate(res.exact):
+        st = run.stats[ID_CORE_EXACT + j]
+        name = f"L={plane.levels} case {plane.sign_case} uniform random density"
+        add(f"{name} exact inverse, integer core: mean", st.mean, "cycles")
+        add(f"{name} exact inverse, integer core: max", st.max, "cycles")
     alg1 = run.stats[ID_ALG1]
     exact = run.stats[ID_INVERSE_ON_ALG1_TARGETS]
     add("L=20 Algorithm 1 (same states and targets): mean", alg1.mean, "cycles")

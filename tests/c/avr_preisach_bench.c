@@ -26,7 +26,13 @@
  * first N_ALG1 Algorithm 1 records: status (u8), input (f32), evaluations (u16); then N_FULL
  * full-stack records: stack depth (u8), status (u8), input (f32), integer core status (u8), cell
  * (u8), fraction (u16), output after applying the input (f32), desired (f32); then N_SLOW slow-walk step outputs (f32), each 16th followed by the recomputed
- * output (f32). */
+ * output (f32). After the configurations, the exact phase (id 54 + j: the integer core; j over
+ * N_EXACT_CONFIGS planes of L = 15, 20, 30 in case 1 and 2, m = 1, densities uniform random in
+ * [0.05, 1] from the LCG, no libm: float add / multiply / divide are IEEE-rounded on both builds,
+ * so the two builds hold bit-identical tables and states): per plane L (u8), case (u8), a checksum
+ * of the Everett table (u32: sum of entries x (index + 1)), then N_EXACT records of random desired
+ * counts: status (u8), cell (u8), fraction (u16), bound_lo (u8), bound_hi (u8), the top's prefix
+ * output in counts after applying the position's input (i32). */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -52,6 +58,8 @@ static void emit_byte(uint8_t b) { printf("%02x", b); }
 #define ALG1_CONFIG 1
 #define N_FULL 20
 #define N_SLOW 1600
+#define N_EXACT_CONFIGS 6
+#define N_EXACT 400
 
 static const uint8_t config_levels[N_CONFIGS] = {15, 20, 30, 20};
 static const uint8_t config_case[N_CONFIGS] = {TSA_PREISACH_CASE_INCREASING, TSA_PREISACH_CASE_INCREASING,
@@ -277,6 +285,59 @@ static void run_config(int k)
     }
 }
 
+static void emit_u32(uint32_t v)
+{
+    emit_u16((uint16_t)v);
+    emit_u16((uint16_t)(v >> 16));
+}
+
+/* The integer core on bit-identical tables and states (see the header): its positions must be
+ * the same bits on both builds. Random desired counts over the whole counts range, some beyond
+ * the reachable outputs; the position is applied (through its float input) before the next. */
+static void run_exact(int j)
+{
+    static const uint8_t levels[N_EXACT_CONFIGS] = {15, 20, 30, 15, 20, 30};
+    uint32_t rng = 777UL + 104729UL * (uint32_t)j, sum = 0;
+    uint8_t sign_case = (uint8_t)(j < 3 ? TSA_PREISACH_CASE_INCREASING : TSA_PREISACH_CASE_DECREASING);
+    float sg = (sign_case == TSA_PREISACH_CASE_INCREASING) ? 1.0f : -1.0f;
+    int k, r, c;
+    memset(&params, 0, sizeof params);
+    params.levels = levels[j];
+    params.expanded_columns = 1;
+    params.sign_case = sign_case;
+    params.i_min = 0.0f;
+    params.i_max = 6.0f;
+    params.bias = 0.25f;
+    for (r = 1; r <= levels[j]; ++r)
+        for (c = 1; c <= r; ++c)
+            params.density[(unsigned)r * (unsigned)(r - 1) / 2u + (unsigned)(c - 1)] =
+                (r <= 1) ? -0.3f : sg * (0.05f + 0.95f * uniform01(&rng));
+    (void)tsa_preisach_table_init(&table, &params);
+    (void)tsa_preisach_state_init(&state, &table);
+    for (k = 0; k < levels[j] * (levels[j] + 1) / 2; ++k) sum += (uint32_t)table.everett[k] * (uint32_t)(k + 1);
+    emit_byte(levels[j]);
+    emit_byte(sign_case);
+    emit_u32(sum);
+    for (k = 0; k < N_EXACT; ++k) {
+        tsa_preisach_position_t pos;
+        int32_t want = (int32_t)(next_u32(&rng) >> 1) - 1073741824L; /* -2^30 .. 2^30 - 1 */
+        uint8_t st;
+        float v;
+        int w, wiggles = (int)(next_u32(&rng) >> 30); /* 0 .. 3 reversals between targets */
+        if ((k & 3) != 0) want >>= 1; /* mostly within +-2^29: reachable */
+        MARK(54 + j); st = (uint8_t)tsa_preisach_inverse_counts(&table, &state, want, &pos); MARK(0);
+        (void)tsa_preisach_input_of(&table, &pos, &v);
+        (void)tsa_preisach_update(&state, &table, v < params.i_min ? params.i_min : (v > params.i_max ? params.i_max : v));
+        emit_byte(st);
+        emit_byte(pos.cell);
+        emit_u16(pos.fraction);
+        emit_byte(pos.bound_lo);
+        emit_byte(pos.bound_hi);
+        emit_u32((uint32_t)state.outputs[state.count - 1]);
+        for (w = 0; w < wiggles; ++w) (void)tsa_preisach_update(&state, &table, lerp_input(&params, uniform01(&rng)));
+    }
+}
+
 int main(void)
 {
     int k;
@@ -289,6 +350,7 @@ int main(void)
     emit_u16((uint16_t)sizeof(tsa_preisach_table_t));
     emit_u16((uint16_t)sizeof(tsa_preisach_state_t));
     for (k = 0; k < N_CONFIGS; ++k) run_config(k);
+    for (k = 0; k < N_EXACT_CONFIGS; ++k) run_exact(k);
 #ifdef __AVR__
     GPIOR1 = 1; /* done */
     cli();
