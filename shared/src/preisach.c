@@ -663,14 +663,18 @@ HOT_INLINE uint16_t solve_cell(int32_t a, int32_t b, int32_t d)
 HOT_INLINE int32_t row_value(const tsa_preisach_table_t *t, int r, int cy, uint16_t fy)
 {
     const int32_t *row = &t->everett[row_start(r) + (unsigned)cy];
-    return lerp_counts(row[0], (cy + 1 < r) ? row[1] : 0, fy);
+    int32_t n0 = row[0], n1 = (cy + 1 < r) ? row[1] : 0;
+    /* lerp_counts(n0, n1, fy) with n1 <= n0 (as in bisect_rows; fy = 0: n0): no sign branch */
+    return fy == 0 ? n0 : n0 - (int32_t)mul_frac_unsigned((uint32_t)(n0 - n1), fy);
 }
 
 /* F(x, y_c) - T(rx) fx (fx - 1) at column node c <= rx for x = (rx, fx); row0, row1: the table
  * rows rx and rx + 1. */
 HOT_INLINE int32_t col_value(const int32_t *row0, const int32_t *row1, int c, int rx, uint16_t fx)
 {
-    return lerp_counts((c < rx) ? row0[c] : 0, row1[c], fx);
+    int32_t m0 = (c < rx) ? row0[c] : 0;
+    /* lerp_counts(m0, row1[c], fx) with m0 <= row1[c] (as in bisect_columns): no sign branch */
+    return m0 + (int32_t)mul_frac_unsigned((uint32_t)(row1[c] - m0), fx);
 }
 
 /* The inverse reads a stack of n entries whose top (index n - 1) is stored at index top with
