@@ -1228,19 +1228,26 @@ tsa_status_t tsa_preisach_counts_of(const tsa_preisach_table_t *table, float des
 
 /* The top's prefix output once the update's overflow merge has dropped the innermost loop
  * (e_(n-2), e_(n-1)) of a full stack: e_n then sits on e_(n-3). Out of line: rare. */
+_Static_assert((TSA_PREISACH_MAX_EXTREMA - 3) % 2 == 1, "after a full stack's merge the top sits at an even position");
 NO_INLINE int32_t merged_top_output(const tsa_preisach_table_t *table, const tsa_preisach_state_t *state)
 {
-    int top = TSA_PREISACH_MAX_EXTREMA - 1;
-    int j = TSA_PREISACH_MAX_EXTREMA - 3; /* 0-based index of e_(n-2), the new place of e_n */
-    int below = j - 1;
+    /* e_n moves to index MAX - 3 (0-based), an even position: a minimum, the column coordinate of
+     * F(e_below, e_n) with e_below at index MAX - 4 */
+    const int top = TSA_PREISACH_MAX_EXTREMA - 1, below = TSA_PREISACH_MAX_EXTREMA - 4;
+    uint8_t rx = state->cells[below], cy = state->cells[top];
     int32_t f;
-    if ((j & 1) == 0) {
-        f = everett_cached(table, state->cells[top], state->fractions[top], state->corrections[top],
-                           state->cells[below], state->fractions[below], state->corrections[below]);
-        return state->outputs[below] + 2 * f;
+    if (cy >= rx) {
+        f = everett_cached(table, rx, state->fractions[below], state->corrections[below], cy, state->fractions[top],
+                           state->corrections[top]);
+    } else { /* everett_cached's interpolation: both entries are >= i_min (cells >= m), so the
+              * column strips between the nodes are >= 0 and the first products need no sign */
+        const int32_t *row0 = &table->everett[row_start(rx)], *row1 = row0 + rx;
+        uint16_t fy = state->fractions[top];
+        int32_t n00 = row0[cy], n01 = (cy + 1 < rx) ? row0[cy + 1] : 0, n10 = row1[cy], n11 = row1[cy + 1];
+        int32_t a = n00 - (int32_t)mul_frac_unsigned((uint32_t)(n00 - n01), fy);
+        int32_t b = n10 - (int32_t)mul_frac_unsigned((uint32_t)(n10 - n11), fy);
+        f = lerp_counts(a, b, state->fractions[below]) + state->corrections[below] + state->corrections[top];
     }
-    f = everett_cached(table, state->cells[below], state->fractions[below], state->corrections[below],
-                       state->cells[top], state->fractions[top], state->corrections[top]);
     return state->outputs[below] - 2 * f;
 }
 
