@@ -814,10 +814,6 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_
             "mov %[hi], %[r]\n\t"            /* n1 >= target: hi = r */
             "rjmp 1b\n\t"
             "6:\n\t"                         /* straddle: g = n0 - frac(n0 - n1, fy) */
-            "push %A[n0]\n\t"
-            "push %B[n0]\n\t"
-            "push %C[n0]\n\t"
-            "push %D[n0]\n\t"
             "push %[cy1]\n\t"
             "sub %A[n0], %A[n1]\n\t"
             "sbc %B[n0], %B[n1]\n\t"
@@ -825,10 +821,10 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_
             "sbc %D[n0], %D[n1]\n\t"
             MULFRAC_ASM(n0, n1, fy, cy1, k)
             "pop %[cy1]\n\t"
-            "pop %D[n0]\n\t"
-            "pop %C[n0]\n\t"
-            "pop %B[n0]\n\t"
-            "pop %A[n0]\n\t"
+            "ld %A[n0], Z\n\t"             /* n0 again (Z still at the probe's node) */
+            "ldd %B[n0], Z+1\n\t"
+            "ldd %C[n0], Z+2\n\t"
+            "ldd %D[n0], Z+3\n\t"
             "sub %A[n0], %A[n1]\n\t"
             "sbc %B[n0], %B[n1]\n\t"
             "sbc %C[n0], %C[n1]\n\t"
@@ -961,10 +957,6 @@ NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8
             "mov %[lo], %[c]\n\t"            /* m0 >= target: lo = c */
             "rjmp 1b\n\t"
             "6:\n\t"                         /* straddle: h = m0 + frac(m1 - m0, fx) */
-            "push %A[m0]\n\t"
-            "push %B[m0]\n\t"
-            "push %C[m0]\n\t"
-            "push %D[m0]\n\t"
             "push %[rx]\n\t"
             "sub %A[m1], %A[m0]\n\t"
             "sbc %B[m1], %B[m0]\n\t"
@@ -972,10 +964,17 @@ NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8
             "sbc %D[m1], %D[m0]\n\t"
             MULFRAC_ASM(m1, m0, fx, rx, k)
             "pop %[rx]\n\t"
-            "pop %D[m1]\n\t"
-            "pop %C[m1]\n\t"
-            "pop %B[m1]\n\t"
-            "pop %A[m1]\n\t"
+            "clr %A[m1]\n\t"               /* m0 again: row0[c] (Z still there) or 0 */
+            "clr %B[m1]\n\t"
+            "clr %C[m1]\n\t"
+            "clr %D[m1]\n\t"
+            "cp %[c], %[rx]\n\t"
+            "brsh 8f\n\t"
+            "ld %A[m1], Z\n\t"
+            "ldd %B[m1], Z+1\n\t"
+            "ldd %C[m1], Z+2\n\t"
+            "ldd %D[m1], Z+3\n\t"
+            "8:\n\t"
             "add %A[m1], %A[m0]\n\t"
             "adc %B[m1], %B[m0]\n\t"
             "adc %C[m1], %C[m0]\n\t"
