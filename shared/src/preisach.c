@@ -752,7 +752,7 @@ _Static_assert(offsetof(probe_memo_t, below_value) == 0 && offsetof(probe_memo_t
  * the target; those values are kept for the solve. 8-bit indices (the AVR's native width). On
  * the AVR the whole loop is one asm block (the same decisions and arithmetic as the C below,
  * ~30-50 cycles a table-decided probe against gcc's ~80, ~110 a straddle step). */
-NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_t cy1, int32_t target, uint16_t fy,
+HOT_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_t cy1, int32_t target, uint16_t fy,
                               probe_memo_t *memo)
 {
     memo->below = memo->above = 255u;
@@ -890,7 +890,7 @@ NO_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8_
  * still reaches the target (lo when none above does); row0, row1: the table rows rx and rx + 1
  * (row1 = row0 + rx entries). h falls with c and node(rx, c) <= h(c) <= node(rx + 1, c): as
  * bisect_rows (one asm block on the AVR). */
-NO_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8_t lo, uint8_t hi, uint8_t rx,
+HOT_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint8_t lo, uint8_t hi, uint8_t rx,
                                  int32_t target, uint16_t fx, probe_memo_t *memo)
 {
     memo->below = memo->above = 255u;
