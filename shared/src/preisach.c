@@ -858,6 +858,7 @@ HOT_INLINE uint8_t bisect_rows(const int32_t *col, uint8_t lo, uint8_t hi, uint8
             : "r0", "r30", "r31", "memory");
     }
 #else
+    memo->below_value = memo->above_value = 0; /* read only where below / above match; quiets gcc */
     while (lo < hi) {
         uint8_t r = (uint8_t)((lo + hi) >> 1);
         const int32_t *row = col + row_start(r);
@@ -1008,6 +1009,7 @@ HOT_INLINE uint8_t bisect_columns(const int32_t *row0, const int32_t *row1, uint
             : "r0", "r30", "r31", "memory");
     }
 #else
+    memo->below_value = memo->above_value = 0; /* read only where below / above match; quiets gcc */
     while (lo < hi) {
         uint8_t c = (uint8_t)((lo + hi + 1) >> 1);
         int32_t m1 = row1[c], m0, h;
