@@ -179,16 +179,19 @@ def test_reply_cache_recognises_a_resend_behind_six_newer_commands() -> None:
         for s in range(101, 107):
             link.call("clear_faults", seq=s, mask=0)
         again = link.request("stream_setpoints", seq=100, rows=5, mask=0x0, first_row=row0, value=rows)
-        for s in range(107, 114):  # seven newer: now the slot is gone and the frame runs afresh
+        for s in range(107, 114):  # seven newer: now the slot is gone, but the command is remembered as run
             link.call("clear_faults", seq=s, mask=0)
-        fresh = link.request("stream_setpoints", seq=100, rows=5, mask=0x0, first_row=row0, value=rows)
-        after = link.status()
+        link.send_raw(p.encode_frame(100, "stream_setpoints", p.pack("stream_setpoints", rows=5, mask=0x0,
+                                                                     first_row=row0, value=rows)))
+        after = link.status()  # answered after the copy was handled
+        link.pump()
+        late = [r for r in link.replies if r.seq == 100]
         link.close()
     assert hello["reply_cache"] == p.LINK_REPLY_CACHE == 2 * p.LINK_WINDOW - 1
     assert again.payload == first.payload and again.name == "ack"
     assert after["duplicates"] == before["duplicates"] + 1
-    # Executed again, the row index still keeps it from being appended twice.
-    assert fresh.name == "ack" and fresh.payload != first.payload
+    # Not run again (the executed log, TSA_LINK_EXECUTED_LOG commands): dropped as stale, unanswered.
+    assert late == [] and after["stale_frames"] == before["stale_frames"] + 1
     assert before["stream_free"] - after["stream_free"] == 5
 
 

@@ -1,4 +1,9 @@
-"""The link client with the fault-injecting transport between it and the simulated board."""
+"""The link client with the fault-injecting transport between it and the simulated board.
+
+Exactly-once is checked against the device's own count of commands it ran (STATUS
+``commands_executed``: re-sends answered from the reply cache and stale copies are not counted),
+and none lost against the stream row index (``stream_next_row`` advances by exactly the rows
+sent) and the last setpoint held."""
 
 from __future__ import annotations
 
@@ -7,27 +12,29 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
+from fwutil import FwLink
 from tsactl import protocol as p
 from tsactl.board import Board, safe_window
 from tsactl.link import LinkConfig
 from tsactl.sim import SimulatedBoard
-from tsactl.trajectory import Trajectory
 from tsactl.transport import FaultRates, FaultyTransport
 
 ELF = Path(__file__).resolve().parent.parent / "build" / "firmware" / "tsa_firmware.elf"
-COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "3000"))  # 10000: the issue's count, ~145 s
-# 0.3 % of bytes each dropped, corrupted, duplicated and delayed, both ways (about one round trip
-# in four damaged): 3,000 commands take about 45 s, 10,000 took 145 s. At 1 % host -> device the firmware falls into
-# a retransmission backlog and a command goes unanswered (docs/cli.md, "Known limits"), so
-# TSACTL_SIM_FAULT_RATE=0.01 is the issue's figure still to reach.
-SIM_RATE = float(os.environ.get("TSACTL_SIM_FAULT_RATE", "0.003"))
+# The issue's figures: 1 % of bytes each dropped, corrupted, duplicated and delayed, both ways. A
+# 27-byte SET_SETPOINT and its 19-byte ACK both arrive intact in only 1/4 of round trips, so a
+# command takes about 4 sends. Default count: what fits about a minute (docs/cli.md, "Known limits");
+# TSACTL_SIM_FAULT_COMMANDS=10000 for the issue's count.
+COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "2000"))
+SIM_RATE = float(os.environ.get("TSACTL_SIM_FAULT_RATE", "0.01"))
+# Every 100th command appends a stream row (a 91-byte frame: at 1 % each it arrives intact 1 time in
+# 16, so it holds the window for ~30 sends); the previous one (100 back) is acknowledged by then.
+STREAM_EVERY = 100
 pytestmark = pytest.mark.sim
 
 
-def _connect(sim: SimulatedBoard, rates: FaultRates) -> tuple[Board, FaultyTransport]:
+def _connect(sim: SimulatedBoard, **link: float) -> tuple[Board, FaultyTransport]:
     sys.setswitchinterval(0.0005)
     wrapped: list[FaultyTransport] = []
 
@@ -35,42 +42,83 @@ def _connect(sim: SimulatedBoard, rates: FaultRates) -> tuple[Board, FaultyTrans
         wrapped.append(FaultyTransport(t, FaultRates(), seed=7))
         return wrapped[0]
 
-    cfg = LinkConfig(window=safe_window(p.LINK_REPLY_CACHE), max_tries=80, rto_initial_s=0.05, rto_min_s=0.005,
-                     rto_max_s=0.3, max_backoff=2)
+    # The simulated board answers in ~3 ms wall (the simulator runs several times real time): a
+    # short timeout floor keeps a lost frame from stalling the window; the cap keeps a burst of
+    # back-offs from idling it. give_up_after_s only bounds a dead link.
+    cfg = LinkConfig(window=safe_window(p.LINK_REPLY_CACHE), max_tries=200, give_up_after_s=30.0,
+                     **({"rto_initial_s": 0.02, "rto_min_s": 0.004, "rto_max_s": 0.03, "max_backoff": 1.5} | link))
     board = Board.connect(sim.url, reset=False, config=cfg, wrap=wrap, keepalive_s=None)
-    wrapped[0]._tx.rates = wrapped[0]._rx.rates = rates  # faults from here on
     return board, wrapped[0]
 
 
-def test_commands_through_faults_to_the_firmware():
+def test_commands_through_faults_run_exactly_once_on_the_firmware():
     wall0 = time.monotonic()
     with SimulatedBoard(elf=ELF, truth=False) as sim:
-        board, ft = _connect(sim, FaultRates.uniform(SIM_RATE, delay_s=0.002))
-        dup0 = board.status()["duplicates"]
-        sid = p.msg_id("set_setpoint")
-        pending = [board.link.submit(sid, p.pack("set_setpoint", value=[float(i) / COUNT, 0, 0, 0], mask=1))
-                   for i in range(COUNT)]
-        assert all(c.result(120).status == 0 for c in pending)
+        board, ft = _connect(sim)
+        # Telemetry off: the test is about commands, and a Python host decoding a 7x-speed
+        # telemetry stream on a loaded machine answers so late that every command times out.
+        board.set_telemetry(0)
+        board.hold({1: 0.0})
+        st0 = board.status()
+        row = st0["stream_next_row"]
+        commands0 = board.link.stats.commands
+        ft._tx.rates = ft._rx.rates = FaultRates.uniform(SIM_RATE, delay_s=0.002)  # faults from here on
+        setpoint_id, stream_id = p.msg_id("set_setpoint"), p.msg_id("stream_setpoints")
+        pending, streams, last_value = [], [], 0.0
+        for i in range(COUNT):
+            if i % STREAM_EVERY == STREAM_EVERY - 1:
+                # Channel 1 streams one row per frame (played at one a tick: the ring never fills).
+                # The window keeps at most 3 newer commands unacknowledged, so the previous row is
+                # in when this one is sent: no gap, each frame is appended once (a frame executed
+                # twice would not append twice either, the row index sees to that: the exactly-once
+                # check is commands_executed; this one checks that no row is lost).
+                assert i < STREAM_EVERY or streams[-1].done
+                cmd = board.link.submit(stream_id, p.pack("stream_setpoints", rows=1, mask=0x2, first_row=row,
+                                                          value=[[0.0, float(i) / COUNT, 0.0, 0.0]] + [[0.0] * 4] * 4))
+                row = (row + 1) & 0xFFFF
+                streams.append(cmd)
+            else:
+                last_value = float(i) / COUNT
+                cmd = board.link.submit(setpoint_id, p.pack("set_setpoint", value=[last_value, 0, 0, 0], mask=0x1))
+            pending.append(cmd)
+        statuses = [c.result(120).status for c in pending]
         ft._tx.rates = ft._rx.rates = FaultRates()
+        commands = board.link.stats.commands - commands0
         st = board.status()
         board.close()
-    assert board.link.stats.failed_commands == 0 and board.link.stats.retransmissions > 0
-    assert st["duplicates"] - dup0 > 0  # the firmware saw re-sent commands and did not run them again
-    # the last of the two commands in flight wins; the device quantises setpoints to encoder counts
-    assert st["setpoint_turns"][0] == pytest.approx((COUNT - 1) / COUNT, abs=1 / COUNT + 1 / 2500)
-    assert min(ft.tx_faults.dropped, ft.tx_faults.corrupted, ft.tx_faults.duplicated, ft.tx_faults.delayed) > 0
-    assert min(ft.rx_faults.dropped, ft.rx_faults.corrupted, ft.rx_faults.duplicated, ft.rx_faults.delayed) > 0
+    wall_s = time.monotonic() - wall0
     s = board.link.stats
-    print(f"\n{COUNT} commands at {SIM_RATE:.1%} faults each way through the simulated firmware: "
-          f"{time.monotonic() - wall0:.1f} s wall, {s.retransmissions} retransmissions, "
-          f"{st['duplicates'] - dup0} duplicates recognised by the device")
+    assert statuses.count(0) == COUNT and s.failed_commands == 0
+    # None executed twice, none lost: the device ran the faulty stretch's commands once each, plus
+    # the STATUS that reads the counter.
+    assert st["commands_executed"] - st0["commands_executed"] == commands + 1 == COUNT + 1
+    assert (st["stream_next_row"] - st0["stream_next_row"]) & 0xFFFF == len(streams)
+    # the last setpoint sent is the one held (the device quantises it to encoder counts)
+    assert st["setpoint_turns"][0] == pytest.approx(last_value, abs=1 / 2500)
+    # the faults happened, both ways, and the link had to work for it
+    for c in (ft.tx_faults, ft.rx_faults):
+        assert min(c.dropped, c.corrupted, c.duplicated, c.delayed) > 0
+    assert s.retransmissions > COUNT and st["duplicates"] > st0["duplicates"]
+    print(f"\n{COUNT} commands ({len(streams)} stream rows) at {SIM_RATE:.1%} faults each way through the simulated "
+          f"firmware: {wall_s:.1f} s wall, {s.retransmissions} retransmissions ({s.fast_retransmissions} fast), "
+          f"device: {st['commands_executed'] - st0['commands_executed'] - 1} executed, "
+          f"{st['duplicates'] - st0['duplicates']} duplicates answered again, "
+          f"{st['stale_frames'] - st0['stale_frames']} stale frames dropped, "
+          f"{st['rx_overruns'] - st0['rx_overruns']} RX ring overruns, {st['crc_errors'] - st0['crc_errors']} CRC errors, "
+          f"{st['truncated'] - st0['truncated']} truncated; host SRTT {1e3 * (s.srtt_s or 0):.1f} ms")
 
 
 def test_stream_through_faults_plays_every_row_once():
     # A streamed row executed twice would be played twice: the device's tick count from the first
     # push to the final hold, minus its underruns, counts the rows played.
+    import numpy as np
+
+    from tsactl.trajectory import Trajectory
+
     with SimulatedBoard(elf=ELF) as sim:
-        board, ft = _connect(sim, FaultRates.uniform(0.002, delay_s=0.002))  # 91-byte frames: 1 % each loses ~95 %
+        # 91-byte frames: at 1 % each a round trip survives ~5 % of the time
+        board, ft = _connect(sim, rto_initial_s=0.05, rto_min_s=0.005, rto_max_s=0.3, max_backoff=2)
+        ft._tx.rates = ft._rx.rates = FaultRates.uniform(0.002, delay_s=0.002)
         n = 600
         traj = Trajectory(np.arange(n) * 0.008, np.linspace(0.0, 3.0, n)[:, None], (1,))
         result = board.stream(traj)
@@ -81,3 +129,57 @@ def test_stream_through_faults_plays_every_row_once():
     assert result.rows_played == n
     assert board.link.stats.retransmissions > 0
     assert st["setpoint_turns"][0] == pytest.approx(3.0)
+
+
+def _setpoint_frame(seq: int, value: float) -> bytes:
+    return p.encode_frame(seq, "set_setpoint", p.pack("set_setpoint", value=[value, 0, 0, 0], mask=0x1))
+
+
+def test_a_stale_copy_after_its_reply_left_the_cache_is_not_run_again():
+    # A copy of command 10 (a transport that reorders: delayed behind 8 newer commands) arrives
+    # after 7 newer replies pushed its reply out of the cache. The firmware remembers the last 16
+    # commands it ran by (SEQ, CRC): the copy is dropped unanswered, not run again (before, it ran:
+    # the held setpoint went back to 1 turn).
+    with SimulatedBoard(elf=ELF, truth=False) as sim:
+        link = FwLink(sim, keep_telemetry=False)
+        link.call("ping")  # a fresh session: sequence numbers from here
+        link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 0})
+        old = _setpoint_frame(10, 1.0)
+        link.send_raw(old)
+        for seq in range(11, 19):
+            link.send_raw(_setpoint_frame(seq, 2.0))
+        link.wait_sim(0.03)  # STATUS reports the setpoint the last tick used
+        st0 = link.request("get_status", seq=19).fields()
+        link.send_raw(old)  # the stale copy, byte for byte
+        link.wait_sim(0.03)
+        st1 = link.request("get_status", seq=20).fields()  # answered after the copy was handled
+        link.pump()
+        answers = [r.seq for r in link.replies if r.name in ("ack", "nak")]
+        link.close()
+    assert answers.count(10) == 1  # the original's ACK only
+    assert st0["setpoint_turns"][0] == pytest.approx(2.0, abs=1e-3)
+    assert st1["setpoint_turns"][0] == pytest.approx(2.0, abs=1e-3)  # not back to 1.0
+    assert st1["stale_frames"] == st0["stale_frames"] + 1
+    assert st1["commands_executed"] == st0["commands_executed"] + 1  # the second STATUS only
+    assert st0["commands_executed"] == 12  # PING not counted: GET_PARAMS, SET_PARAMS, 9 setpoints, the STATUS
+
+
+def test_a_copy_within_the_reply_cache_is_answered_again_and_a_query_copy_runs_again():
+    with SimulatedBoard(elf=ELF, truth=False) as sim:
+        link = FwLink(sim, keep_telemetry=False)
+        link.call("ping")
+        link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 0})
+        first = link.request("set_setpoint", seq=30, value=[1.5, 0, 0, 0], mask=0x1)
+        for seq in range(31, 37):  # six newer: the reply is still cached (2 W - 1 = 7 slots)
+            link.send_raw(_setpoint_frame(seq, 2.5))
+        again = link.request("set_setpoint", seq=30, value=[1.5, 0, 0, 0], mask=0x1)
+        link.wait_sim(0.03)  # STATUS reports the setpoint the last tick used
+        st0 = link.request("get_status", seq=37).fields()
+        for seq in range(38, 48):  # ten newer: the STATUS reply is not kept, but the command is logged
+            link.send_raw(_setpoint_frame(seq, 2.5))
+        st1 = link.request("get_status", seq=37).fields()  # a copy of a query: answered afresh
+        link.close()
+    assert again.name == "ack" and again.payload == first.payload  # the stored reply, byte for byte
+    assert st0["setpoint_turns"][0] == pytest.approx(2.5, abs=1e-3)
+    assert st1["commands_executed"] == st0["commands_executed"] + 10  # the copy ran, but is not counted
+    assert st1["duplicates"] == st0["duplicates"] + 1 and st1["stale_frames"] == st0["stale_frames"]

@@ -52,9 +52,22 @@ struct ReplySlot {  // last replies, re-sent verbatim for a repeated sequence nu
     uint8_t bytes[REPLY_CACHE_BYTES];
 };
 
+// The last commands run, by (SEQ, frame CRC; the CRC covers SEQ, TYPE and payload): a copy that
+// arrives after its reply left the cache (a copy delayed past 6 newer commands by a transport that
+// reorders) is recognised and dropped, not run again. 3 bytes a command instead of a reply slot's 25.
+struct ExecutedLog {
+    uint8_t used;  // entries filled since boot or the last PING
+    uint8_t next;
+    uint8_t seq[TSA_LINK_EXECUTED_LOG];
+    uint16_t crc[TSA_LINK_EXECUTED_LOG];
+};
+
 tsa_frame_decoder_t decoder;
 tsa_frame_t frame;
 ReplySlot replies[TSA_LINK_REPLY_CACHE];  // 2 W - 1: a re-send is recognised whatever ran since
+ExecutedLog executed_log;
+uint32_t commands_executed;  // commands run (each once): the host's count of commands sent checks it
+uint32_t stale_frames;       // copies of commands run before whose reply was gone: dropped
 uint8_t reply_buf[TSA_FRAME_MAX_BYTES];
 bool frame_is_resend;  // a query sent again: answer, but do not take another cache slot
 uint16_t stream_next_row;  // running index of the next row STREAM_SETPOINTS appends (mod 65536)
@@ -373,6 +386,8 @@ void cmd_status()
     s.eeprom_busy = storage::busy() ? 1 : 0;
     s.lease_ok = snap.lease_ok;
     s.stream_next_row = stream_next_row;
+    s.commands_executed = commands_executed;
+    s.stale_frames = stale_frames;
     reply(TSA_MSG_ID_STATUS, &s, sizeof(s));
 }
 
@@ -441,9 +456,39 @@ int16_t command_size(uint8_t type)
     }
 }
 
+bool ran_before(uint8_t seq, uint16_t crc)
+{
+    for (uint8_t i = 0; i < executed_log.used; ++i) {
+        if (executed_log.seq[i] == seq && executed_log.crc[i] == crc) {
+            return true;
+        }
+    }
+    return false;
+}
+
+void note_run(uint8_t seq, uint16_t crc)
+{
+    executed_log.seq[executed_log.next] = seq;
+    executed_log.crc[executed_log.next] = crc;
+    executed_log.next = (uint8_t)((executed_log.next + 1u) % TSA_LINK_EXECUTED_LOG);
+    if (executed_log.used < TSA_LINK_EXECUTED_LOG) {
+        executed_log.used++;
+    }
+    commands_executed++;
+}
+
+// Queries only read: a copy of one is answered afresh whenever it comes.
+bool is_query(uint8_t type)
+{
+    return type == TSA_MSG_ID_GET_STATUS || type == TSA_MSG_ID_GET_PARAMS || type == TSA_MSG_ID_GET_DIAG ||
+           type == TSA_MSG_ID_GET_MODELS;
+}
+
 void handle_frame()
 {
     control::lease_renew();  // any valid frame keeps the lease
+    frame_crc = frame.crc;
+    frame_is_resend = false;
     int16_t size = command_size(frame.type);
     if (size < 0) {
         nak(TSA_ERR_RANGE);  // unknown message type
@@ -454,16 +499,17 @@ void handle_frame()
         return;
     }
     if (frame.type == TSA_MSG_ID_PING) {
-        // A (re)connecting host: forget the reply cache, always answer afresh.
+        // A (re)connecting host: forget the reply cache and the commands run (its sequence
+        // numbers start again), always answer afresh.
         for (uint8_t i = 0; i < TSA_LINK_REPLY_CACHE; ++i) {
             replies[i].used = 0;
         }
+        executed_log.used = 0;
+        executed_log.next = 0;
         fill_hello(&out.hello);
         reply(TSA_MSG_ID_HELLO, &out.hello, sizeof(out.hello), false);
         return;
     }
-    frame_crc = frame.crc;
-    frame_is_resend = false;
     for (uint8_t i = 0; i < TSA_LINK_REPLY_CACHE; ++i) {
         const ReplySlot &slot = replies[i];
         if (slot.used && slot.seq == frame.seq && slot.cmd_type == frame.type && slot.cmd_crc == frame_crc) {
@@ -474,6 +520,18 @@ void handle_frame()
             }
             uart::write(slot.bytes, slot.len);  // the same reply again; not executed twice
             return;
+        }
+    }
+    if (!frame_is_resend) {
+        if (ran_before(frame.seq, frame_crc)) {
+            if (!is_query(frame.type)) {
+                stale_frames++;  // run already, its reply is gone: no reply (the host has moved on)
+                return;
+            }
+            duplicates++;
+            frame_is_resend = true;
+        } else {
+            note_run(frame.seq, frame_crc);
         }
     }
     memcpy(&cmd, frame.payload, frame.len);

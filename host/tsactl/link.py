@@ -95,6 +95,7 @@ class LinkStats:
     commands: int = 0
     sends: int = 0
     retransmissions: int = 0
+    fast_retransmissions: int = 0  # of those, re-sent at once because a later command was answered first
     acks: int = 0
     duplicate_acks: int = 0
     stray_acks: int = 0
@@ -124,6 +125,10 @@ class LinkConfig:
     rto_min_s: float = 0.02
     rto_max_s: float = 2.0
     max_backoff: float = 4.0  # a timeout doubles the timeout up to this factor over the RTT estimate
+    # The transport keeps byte order (a serial line, a TCP socket) and the device answers in arrival
+    # order: an answer to a command first sent after the last send of an unanswered one means that
+    # one (or its answer) was lost, so re-send it now instead of waiting for its timeout.
+    fast_retransmit: bool = True
     poll_s: float = 0.002  # how often the reader thread checks retransmission deadlines
 
     def __post_init__(self) -> None:
@@ -146,6 +151,8 @@ class PendingCommand:
         self.first_sent = 0.0
         self.last_sent = 0.0
         self.deadline = 0.0
+        self.first_send_no = 0  # the link's running count of sends at this command's first / last send
+        self.last_send_no = 0
         self._done = threading.Event()
         self._ack: Ack | None = None
         self._error: LinkError | None = None
@@ -275,8 +282,10 @@ class Link:
 
     def _send_locked(self, cmd: PendingCommand, now: float) -> None:
         cmd.tries += 1
+        cmd.last_send_no = self.stats.sends
         if cmd.tries == 1:
             cmd.first_sent = now
+            cmd.first_send_no = self.stats.sends
         else:
             self.stats.retransmissions += 1
         cmd.last_sent = now
@@ -333,7 +342,19 @@ class Link:
             # timeout there means a lost frame, not a slower path).
             self.stats.rto_s = self._rto_base()
         cmd._complete(ack)
+        if self.config.fast_retransmit:
+            self._fast_retransmit_locked(cmd.first_send_no, now)
         self._window_free.notify_all()
+
+    def _fast_retransmit_locked(self, answered_first_send_no: int, now: float) -> None:
+        # Every copy of the answered command left after the last copy of these: in order, their
+        # answers would have come first. After the re-send its last send is now, later than the first
+        # send of every command in flight, so each newer answer re-sends a lost command at most once.
+        for seq in list(self._order):
+            lost = self._pending[seq]
+            if lost.last_send_no < answered_first_send_no:
+                self.stats.fast_retransmissions += 1
+                self._send_locked(lost, now)
 
     def _retransmit_due(self, now: float) -> None:
         backed_off = False
@@ -390,22 +411,22 @@ class Link:
         self.stats.bytes_in += len(data)
         callbacks: list[Callable[[], None]] = []
         with self._lock:
-            for ev in events:
-                if isinstance(ev, Ack):
-                    self._handle_ack(ev, now)
-                elif isinstance(ev, Telemetry):
-                    self._handle_telemetry(ev)
-                    if self._on_telemetry:
-                        callbacks.append(lambda ev=ev: self._on_telemetry(ev))  # type: ignore[misc]
-                elif isinstance(ev, Boot):
-                    self._handle_boot(ev)
-                    if self._on_boot:
-                        callbacks.append(lambda ev=ev: self._on_boot(ev))  # type: ignore[misc]
-                elif isinstance(ev, LinkFault):
-                    self.stats.faults[ev.kind] = self.stats.faults.get(ev.kind, 0) + 1
-                    if self._on_fault:
-                        callbacks.append(lambda ev=ev: self._on_fault(ev))  # type: ignore[misc]
             try:
+                for ev in events:
+                    if isinstance(ev, Ack):
+                        self._handle_ack(ev, now)  # may re-send a command lost before it (fast retransmit)
+                    elif isinstance(ev, Telemetry):
+                        self._handle_telemetry(ev)
+                        if self._on_telemetry:
+                            callbacks.append(lambda ev=ev: self._on_telemetry(ev))  # type: ignore[misc]
+                    elif isinstance(ev, Boot):
+                        self._handle_boot(ev)
+                        if self._on_boot:
+                            callbacks.append(lambda ev=ev: self._on_boot(ev))  # type: ignore[misc]
+                    elif isinstance(ev, LinkFault):
+                        self.stats.faults[ev.kind] = self.stats.faults.get(ev.kind, 0) + 1
+                        if self._on_fault:
+                            callbacks.append(lambda ev=ev: self._on_fault(ev))  # type: ignore[misc]
                 self._retransmit_due(now)
             except LinkClosed as exc:
                 self._fail_all_locked(exc)

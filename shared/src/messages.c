@@ -11,7 +11,7 @@
 TSA_CHECK_SIZE(tsa_msg_ack_t, 12);
 TSA_CHECK_SIZE(tsa_msg_nak_t, 8);
 TSA_CHECK_SIZE(tsa_msg_hello_t, 16);
-TSA_CHECK_SIZE(tsa_msg_status_t, 84);
+TSA_CHECK_SIZE(tsa_msg_status_t, 92);
 TSA_CHECK_SIZE(tsa_msg_set_params_t, 4 + TSA_PARAM_MAX_BYTES);
 TSA_CHECK_SIZE(tsa_msg_get_params_t, 2);
 TSA_CHECK_SIZE(tsa_msg_save_params_t, 2);
@@ -41,7 +41,9 @@ _Static_assert(sizeof(((tsa_msg_stream_setpoints_t *)0)->value) ==
                    4 * TSA_STREAM_MAX_TICKS * TSA_NUM_CHANNELS, "stream rows");
 _Static_assert(sizeof(((tsa_msg_telemetry_t *)0)->faults) == TSA_NUM_CHANNELS, "telemetry");
 _Static_assert(offsetof(tsa_msg_status_t, measured_turns) % 4 == 0, "status float alignment");
+_Static_assert(offsetof(tsa_msg_status_t, commands_executed) % 4 == 0, "status counter alignment");
 _Static_assert(offsetof(tsa_msg_telemetry_t, effort_mv) % 2 == 0, "telemetry alignment");
 _Static_assert(offsetof(tsa_msg_diag_t, encoder_errors) % 4 == 0, "diag alignment");
 _Static_assert(TSA_LINK_WINDOW >= 1 && TSA_LINK_WINDOW <= 8, "link window");
 _Static_assert(TSA_LINK_REPLY_CACHE >= 2 * TSA_LINK_WINDOW - 1, "reply cache: exactly-once needs 2 W - 1");
+_Static_assert(TSA_LINK_EXECUTED_LOG >= TSA_LINK_REPLY_CACHE && TSA_LINK_EXECUTED_LOG <= 255, "executed log");

@@ -1,9 +1,12 @@
 """FakeDevice: a test double of the firmware's link behaviour, for host-only tests.
 
 It speaks the real protocol (tsactl.protocol: the shared C frame codec and message structs)
-and applies the firmware's documented duplicate rule (firmware/src/main.cpp, handle_frame):
-the last TSA_LINK_WINDOW replies are cached by (seq, type); a frame matching one is answered
-with the cached reply and NOT executed again; PING is never cached and clears the cache.
+and applies the firmware's duplicate rule (firmware/src/main.cpp, handle_frame; docs/protocol.md):
+the replies of the last TSA_LINK_REPLY_CACHE commands are kept by (seq, type, payload) (the
+firmware: SEQ, TYPE and frame CRC); a frame matching one is answered with the kept reply and NOT
+executed again (a query's reply is not kept: it runs again). The last TSA_LINK_EXECUTED_LOG
+commands run are remembered too: a copy of one whose reply is gone is dropped unanswered
+(``stale_frames``), a query's copy runs again. PING is never cached and clears both.
 It records every executed command so tests can check exactly-once execution.
 
 Serves one TCP connection on 127.0.0.1 (``device.url`` is a pyserial socket:// URL). The
@@ -23,6 +26,7 @@ from typing import Any
 from tsactl import protocol as p
 
 CAPACITY = 63
+QUERIES = frozenset({"get_status", "get_params", "get_diag", "get_models"})
 
 
 class FakeDevice:
@@ -35,6 +39,8 @@ class FakeDevice:
         self.silent = silent  # never answers (a board that does not run the firmware)
         self.executed: list[tuple[str, Any]] = []
         self.duplicates = 0
+        self.stale_frames = 0
+        self.commands_executed = 0
         self.telemetry_sent = 0
         self.ring: deque[list[float]] = deque()
         self.streamed_rows: list[list[float]] = []  # rows in the order the tick consumed them
@@ -44,7 +50,11 @@ class FakeDevice:
         self.hold_values = [0.0] * 4
         self.params_global = p.param_defaults("global")
         self.params_channel = [p.param_defaults("channel") for _ in range(4)]
-        self._cache: deque[tuple[int, int, bytes]] = deque(maxlen=p.LINK_REPLY_CACHE)
+        # (seq, type, payload) of a command -> its reply frame (None: a query's, not kept)
+        self._cache: deque[tuple[tuple[int, int, bytes], bytes | None]] = deque(maxlen=p.LINK_REPLY_CACHE)
+        self._ran: deque[tuple[int, int, bytes]] = deque(maxlen=p.LINK_EXECUTED_LOG)
+        self._resend = False  # the command being handled is a query's copy: answer, keep nothing
+        self._key: tuple[int, int, bytes] = (0, 0, b"")
         self.next_row = 0  # running index of the next streamed row, as the firmware keeps it
         self._tlm_seq = 0
         self._lock = threading.RLock()
@@ -88,6 +98,7 @@ class FakeDevice:
         with self._lock:
             self.boot_counter += 1
             self._cache.clear()
+            self._ran.clear()
             self.ring.clear()
             self.streaming = False
             self._tlm_seq = 0
@@ -149,8 +160,8 @@ class FakeDevice:
 
     def _reply(self, seq: int, cmd_type: int, msg: str, fields: dict[str, Any], cache: bool = True) -> None:
         frame = p.command_frame(seq, msg, **fields)
-        if cache:
-            self._cache.append((seq, cmd_type, frame))
+        if cache and not self._resend:
+            self._cache.append((self._key, frame if msg in ("ack", "nak") else None))
         self._write(frame)
 
     def _ack(self, seq: int, cmd_type: int) -> None:
@@ -163,27 +174,47 @@ class FakeDevice:
 
     def _handle(self, f: p.Frame) -> None:
         with self._lock:
-            if f.type == p.MSG_IDS["ping"]:
-                self._cache.clear()
-                self._reply(f.seq, f.type, "hello", self._hello(), cache=False)
-                return
-            for seq, typ, frame in self._cache:
-                if seq == f.seq and typ == f.type:
-                    self.duplicates += 1
-                    self._write(frame)
-                    return
             try:
                 fields = f.fields()
             except p.ProtocolError:
+                self._key = (f.seq, f.type, bytes(f.payload))
+                self._resend = False
                 self._nak(f.seq, f.type, p.lib.TSA_ERR_SIZE)
                 return
+            if f.type == p.MSG_IDS["ping"]:
+                self._cache.clear()
+                self._ran.clear()
+                self._reply(f.seq, f.type, "hello", self._hello(), cache=False)
+                return
             name = f.name
-            self.executed.append((name, fields))
+            self._key = key = (f.seq, f.type, bytes(f.payload))
+            self._resend = False
+            for cached_key, frame in self._cache:
+                if cached_key == key:
+                    self.duplicates += 1
+                    if frame is not None:
+                        self._write(frame)  # the same reply again; not executed twice
+                        return
+                    self._resend = True  # a query: run it again
+                    break
+            if not self._resend:
+                if key in self._ran:
+                    if name not in QUERIES:
+                        self.stale_frames += 1  # run already, its reply gone: dropped
+                        return
+                    self.duplicates += 1
+                    self._resend = True
+                else:
+                    self._ran.append(key)
+                    self.commands_executed += 1
+                    self.executed.append((name, fields))
             if name == "get_status":
                 self._reply(f.seq, f.type, "status", dict(tick=self.tick, boot_counter=self.boot_counter,
                                                           stream_free=CAPACITY - len(self.ring), underruns=self.underruns,
                                                           stream_next_row=self.next_row,
-                                                          duplicates=self.duplicates, setpoint_turns=self.hold_values))
+                                                          duplicates=self.duplicates, setpoint_turns=self.hold_values,
+                                                          commands_executed=self.commands_executed,
+                                                          stale_frames=self.stale_frames))
             elif name == "get_params":
                 block = fields["block"]
                 data = (p.pack_params("global", self.params_global) if block == 0

@@ -20,12 +20,13 @@
 extern "C" {
 #endif
 
-#define TSA_PROTOCOL_VERSION 2 /* 2: stream row index (first_row / next_row), reply cache 7 */
+#define TSA_PROTOCOL_VERSION 3 /* 2: stream row index (first_row / next_row), reply cache 7; 3: STATUS commands_executed, stale_frames */
 #define TSA_NUM_CHANNELS 4
 #define TSA_STREAM_MAX_TICKS 5   /* setpoint rows per STREAM_SETPOINTS frame */
 #define TSA_PARAM_MAX_BYTES 88   /* largest parameter block carried by SET_PARAMS / PARAMS */
 #define TSA_LINK_WINDOW 4        /* commands the host may have in flight without a reply */
 #define TSA_LINK_REPLY_CACHE 7   /* replies the device keeps for re-sends: 2 W - 1 makes W exactly-once */
+#define TSA_LINK_EXECUTED_LOG 16 /* commands the device remembers as run (SEQ, frame CRC): a later copy is not run again */
 #define TSA_NO_FIELD 0xFF        /* nak.field when the error names no parameter field */
 
 /* ---- host -> device ---- */
@@ -165,6 +166,8 @@ typedef struct {
     uint8_t lease_ok;
     uint16_t stream_next_row;   /* running index of the next row STREAM_SETPOINTS appends */
     uint16_t reserved;
+    uint32_t commands_executed; /* commands run since boot (not re-sends, not PING, not malformed) */
+    uint32_t stale_frames;      /* copies of commands already run, their reply gone: dropped unanswered */
 } tsa_msg_status_t;
 
 typedef struct {
