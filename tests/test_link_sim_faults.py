@@ -26,11 +26,15 @@ ELF = Path(__file__).resolve().parent.parent / "build" / "firmware" / "tsa_firmw
 # 27-byte SET_SETPOINT and its 19-byte ACK both arrive intact in only 1/4 of round trips, so a
 # command takes about 4 sends. Default count: what fits about a minute (docs/cli.md, "Known limits");
 # TSACTL_SIM_FAULT_COMMANDS=10000 for the issue's count.
-COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "2000"))
+COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "3000"))
 SIM_RATE = float(os.environ.get("TSACTL_SIM_FAULT_RATE", "0.01"))
 # Every 100th command appends a stream row (a 91-byte frame: at 1 % each it arrives intact 1 time in
 # 16, so it holds the window for ~30 sends); the previous one (100 back) is acknowledged by then.
 STREAM_EVERY = 100
+# Simulated seconds per wall second. Uncapped (5-7x) the device's 20 ms receive timeout is 3-4 ms of
+# wall time: a byte held back 2 ms by the delay fault (plus the reader's 2 ms poll) would cut its
+# frame (a loss, not a delay). At 2x it stays a delay, and the simulator leaves CPU to the host.
+SIM_SPEED = float(os.environ.get("TSACTL_SIM_FAULT_SPEED", "2"))
 pytestmark = pytest.mark.sim
 
 
@@ -42,18 +46,20 @@ def _connect(sim: SimulatedBoard, **link: float) -> tuple[Board, FaultyTransport
         wrapped.append(FaultyTransport(t, FaultRates(), seed=7))
         return wrapped[0]
 
-    # The simulated board answers in ~3 ms wall (the simulator runs several times real time): a
-    # short timeout floor keeps a lost frame from stalling the window; the cap keeps a burst of
-    # back-offs from idling it. give_up_after_s only bounds a dead link.
+    # The simulated board answers in 3-4 ms wall: the timeout is the RTT estimate (srtt + 4 rttvar,
+    # >= 5 ms) capped at 15 ms, without back-off (a timeout on this line is a lost frame, not
+    # congestion; 1,000 commands at 1 %: 22 s, against 27 s with a 30 ms cap and back-off 1.5).
+    # Not lower: with a 6 ms cap the re-sends overran the device's receive ring (1,063 bytes lost)
+    # and it took 48 s. give_up_after_s only bounds a dead link.
     cfg = LinkConfig(window=safe_window(p.LINK_REPLY_CACHE), max_tries=200, give_up_after_s=30.0,
-                     **({"rto_initial_s": 0.02, "rto_min_s": 0.004, "rto_max_s": 0.03, "max_backoff": 1.5} | link))
+                     **({"rto_initial_s": 0.015, "rto_min_s": 0.005, "rto_max_s": 0.015, "max_backoff": 1.0} | link))
     board = Board.connect(sim.url, reset=False, config=cfg, wrap=wrap, keepalive_s=None)
     return board, wrapped[0]
 
 
 def test_commands_through_faults_run_exactly_once_on_the_firmware():
     wall0 = time.monotonic()
-    with SimulatedBoard(elf=ELF, truth=False) as sim:
+    with SimulatedBoard(elf=ELF, truth=False, speed=SIM_SPEED) as sim:
         board, ft = _connect(sim)
         # Telemetry off: the test is about commands, and a Python host decoding a 7x-speed
         # telemetry stream on a loaded machine answers so late that every command times out.
@@ -64,7 +70,9 @@ def test_commands_through_faults_run_exactly_once_on_the_firmware():
         commands0 = board.link.stats.commands
         ft._tx.rates = ft._rx.rates = FaultRates.uniform(SIM_RATE, delay_s=0.002)  # faults from here on
         setpoint_id, stream_id = p.msg_id("set_setpoint"), p.msg_id("stream_setpoints")
-        pending, streams, last_value = [], [], 0.0
+        pending: list = []
+        streams: list = []
+        last_values: list[float] = []
         for i in range(COUNT):
             if i % STREAM_EVERY == STREAM_EVERY - 1:
                 # Channel 1 streams one row per frame (played at one a tick: the ring never fills).
@@ -78,8 +86,8 @@ def test_commands_through_faults_run_exactly_once_on_the_firmware():
                 row = (row + 1) & 0xFFFF
                 streams.append(cmd)
             else:
-                last_value = float(i) / COUNT
-                cmd = board.link.submit(setpoint_id, p.pack("set_setpoint", value=[last_value, 0, 0, 0], mask=0x1))
+                last_values.append(float(i) / COUNT)
+                cmd = board.link.submit(setpoint_id, p.pack("set_setpoint", value=[last_values[-1], 0, 0, 0], mask=0x1))
             pending.append(cmd)
         statuses = [c.result(120).status for c in pending]
         ft._tx.rates = ft._rx.rates = FaultRates()
@@ -93,8 +101,10 @@ def test_commands_through_faults_run_exactly_once_on_the_firmware():
     # the STATUS that reads the counter.
     assert st["commands_executed"] - st0["commands_executed"] == commands + 1 == COUNT + 1
     assert (st["stream_next_row"] - st0["stream_next_row"]) & 0xFFFF == len(streams)
-    # the last setpoint sent is the one held (the device quantises it to encoder counts)
-    assert st["setpoint_turns"][0] == pytest.approx(last_value, abs=1 / 2500)
+    # One of the last commands in flight is held (the last to arrive wins: a lost one re-sent
+    # may land after a newer one); the device quantises it to encoder counts.
+    window = board.link.config.window
+    assert last_values[-window] - 1 / 2500 <= st["setpoint_turns"][0] <= last_values[-1] + 1 / 2500
     # the faults happened, both ways, and the link had to work for it
     for c in (ft.tx_faults, ft.rx_faults):
         assert min(c.dropped, c.corrupted, c.duplicated, c.delayed) > 0
