@@ -45,15 +45,24 @@ def _prefix_output(op: PreisachOperator, extrema: list[float]) -> float:
     return float(out[0])
 
 
-@pytest.mark.parametrize("levels,m,case", [(5, 0, CASE_INCREASING), (15, 1, CASE_INCREASING),
-                                           (20, 1, CASE_DECREASING), (32, 3, CASE_INCREASING)])
-def test_cached_values_equal_fresh_evaluation(levels: int, m: int, case: int) -> None:
+@pytest.mark.parametrize("levels,m,case,k", [(5, 0, CASE_INCREASING, 1), (15, 1, CASE_INCREASING, 1),
+                                             (20, 1, CASE_DECREASING, 1), (32, 3, CASE_INCREASING, 1),
+                                             (1, 0, CASE_INCREASING, 2), (2, 1, CASE_DECREASING, 2)])
+def test_cached_values_equal_fresh_evaluation(levels: int, m: int, case: int, k: int) -> None:
+    """k: the grid's subdivision (cells and fractions are on the grid of edge l / k, each grid
+    cell carrying its parameter cell's density); L = 1 always has k = 2, the L = 2, m = 1 plane
+    here has its mu cell heavy enough (tsa/preisach.h)."""
     rng = np.random.default_rng(levels + 100 * m)
     model = _model(rng, levels, m, case)
+    if levels == 2:
+        model.density[2] *= 4.0  # mu: the row's line mass 2 T_2 + rho > 1.25 (rho + T_2)
     op = PreisachOperator(model)
+    assert int(op._table.subdivision) == k and int(op._table.model_levels) == levels
     span = abs(model.output_at_max() - op.output)
     tol = 2e-5 * span
-    diag = model.density[np.arange(1, levels + 1) * (np.arange(1, levels + 1) + 1) // 2 - 1] * 0.5 * model.edge**2
+    grid_levels, edge = levels * k, model.edge / k
+    parent = np.arange(grid_levels) // k  # 0-based parameter row of each grid diagonal cell
+    diag = model.density[(parent + 1) * (parent + 2) // 2 - 1] * 0.5 * edge**2
     one = float(lib.TSA_PREISACH_FRACTION_ONE)
     per_count, bias = float(op._table.count_value), float(op._table.bias)
     assert per_count * (1.0 if case == CASE_INCREASING else -1.0) > 0.0  # rho, mu >= 0 in counts
@@ -71,12 +80,12 @@ def test_cached_values_equal_fresh_evaluation(levels: int, m: int, case: int) ->
         ext = op.extrema
         for j in range(1, n + 1):
             assert bias + int(st.outputs[j - 1]) * per_count == pytest.approx(_prefix_output(op, ext[:j]), abs=tol), (i, j)
-        pos = (np.array(ext, dtype=np.float64) - model.i_lo) / model.edge
+        pos = (np.array(ext, dtype=np.float64) - model.i_lo) / edge
         cells = np.array([int(st.cells[j]) for j in range(n)])
         fracs = np.array([int(st.fractions[j]) for j in range(n)]) / one
         # rounded to a step, from a float32 position (levels * 65535 steps: a few ulp)
-        np.testing.assert_allclose(cells + fracs, pos, rtol=0, atol=0.5 / one + levels * 2.0**-21)
-        assert np.all((fracs >= 0.0) & (fracs <= 1.0)) and np.all(cells < levels)
+        np.testing.assert_allclose(cells + fracs, pos, rtol=0, atol=0.5 / one + grid_levels * 2.0**-21)
+        assert np.all((fracs >= 0.0) & (fracs <= 1.0)) and np.all(cells < grid_levels)
         corr = np.array([int(st.corrections[j]) for j in range(n)]) * per_count
         np.testing.assert_allclose(corr, diag[cells] * fracs * (fracs - 1.0), rtol=0, atol=1e-6 * np.abs(diag).max())
         # floor: the output after falling from e_1 to i_min

@@ -6,11 +6,10 @@ range ends, equal repeats and stack overflow. It fails on any sanitizer report, 
 inverse that misses a reachable target, or on a table output that disagrees with the per-cell
 reference. The inverse must reach every reachable target within 1e-5 of the operator's output
 range (from the initial output, lonely stroke not yet made, to the output at i_max), with no
-allowance, at L >= 3. At L = 1, 2 a heavy diagonal cell makes the output's slope up to twice the
-range per cell, and half an input step of l / 65535 (the nearest position the forward operator
-can take) is then up to 1.5e-5 of the range: there the bound is half the output change of one
-step either side (measured by applying the neighbouring steps). The forward comparison allows
-the fixed-point input resolution from the densities on top of 3e-5 of the span.
+allowance, at every L (at L = 1, 2 and on steep planes up to L = 7 through the subdivided grid,
+tsa/preisach.h; the driver checks the grid the table reports). The forward comparison with the
+per-cell reference at the parameters' L allows the fixed-point input resolution (half a grid
+step) from the densities on top of 3e-5 of the span.
 """
 
 from __future__ import annotations
@@ -37,7 +36,7 @@ int main(void)
     static tsa_preisach_table_t t;
     static tsa_preisach_state_t s;
     tsa_preisach_alg1_config_t cfg;
-    int levels, trial, k, failures = 0, full_checks = 0, merged = 0;
+    int levels, trial, k, failures = 0, full_checks = 0, merged = 0, subdivided = 0;
     for (levels = 1; levels <= TSA_PREISACH_MAX_LEVELS; ++levels) {
         for (trial = 0; trial < 3; ++trial) {
             float top, bottom, span, range, y, yc, v, max_density = 0.0f, forward_allowance;
@@ -55,6 +54,11 @@ int main(void)
                 if (d > max_density) max_density = d;
             }
             if (tsa_preisach_table_init(&t, &p) != TSA_OK || tsa_preisach_state_init(&s, &t) != TSA_OK) return 10;
+            if (t.model_levels != levels || t.model_columns != p.expanded_columns || (t.subdivision != 1 && t.subdivision != 2) ||
+                t.levels != levels * t.subdivision || t.expanded_columns != p.expanded_columns * t.subdivision ||
+                (levels > TSA_PREISACH_SUBDIVIDE_MAX_LEVELS && t.subdivision != 1) || (levels == 1 && t.subdivision != 2))
+                return 24;
+            subdivided += t.subdivision == 2;
             tsa_preisach_step(&s, &t, p.i_max, &top);
             tsa_preisach_step(&s, &t, p.i_min, &bottom);
             span = fabsf(top - bottom) + 1e-6f;
@@ -99,17 +103,7 @@ int main(void)
                     {
                         tsa_preisach_state_t applied = s; /* the nested phase keeps its stack */
                         if (tsa_preisach_step(&applied, &t, v, &y) != TSA_OK) return 16;
-                        float resolution = 0.0f;
-                        if (st == TSA_OK && levels <= 2 && fabsf(y - target) > 1e-5f * range + 1e-6f) {
-                            /* half the output change of one input step either side of v */
-                            float y_lo = y, y_hi = y;
-                            tsa_preisach_state_t probe = s;
-                            if (v - t.fraction_edge >= p.i_min && tsa_preisach_step(&probe, &t, v - t.fraction_edge, &y_lo) != TSA_OK) return 17;
-                            probe = s;
-                            if (v + t.fraction_edge <= p.i_max && tsa_preisach_step(&probe, &t, v + t.fraction_edge, &y_hi) != TSA_OK) return 18;
-                            resolution = 0.5f * fmaxf(fabsf(y_hi - y), fabsf(y - y_lo));
-                        }
-                        if (st == TSA_OK && fabsf(y - target) > 1e-5f * range + 1e-6f + resolution) {
+                        if (st == TSA_OK && fabsf(y - target) > 1e-5f * range + 1e-6f) {
                             printf("inverse missed %g by %g at L=%d depth %d\n", target, y - target, levels, s.count);
                             failures++;
                         }
@@ -121,8 +115,8 @@ int main(void)
             merged += s.merges;
         }
     }
-    printf("failures %d inverse-at-full-stack %d merges %d\n", failures, full_checks, merged);
-    return failures || full_checks == 0 || merged == 0 ? 1 : 0;
+    printf("failures %d inverse-at-full-stack %d merges %d subdivided %d\n", failures, full_checks, merged, subdivided);
+    return failures || full_checks == 0 || merged == 0 || subdivided == 0 ? 1 : 0;
 }
 """
 

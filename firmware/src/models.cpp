@@ -15,7 +15,7 @@ extern "C" {
 
 namespace {
 
-// The parts of a tsa_preisach_table_t used at L levels: the header and the 33 node inputs, then
+// The parts of a tsa_preisach_table_t used at L levels: the header (node inputs included), then
 // L (L + 1) / 2 4-byte Everett entries (preisach.c touches no element beyond; docs/hysteresis.md s. 7).
 const uint16_t PREISACH_TABLE_HEADER = offsetof(tsa_preisach_table_t, everett);
 const uint16_t PREISACH_PARAMS_HEADER = offsetof(tsa_preisach_params_t, density);
@@ -29,6 +29,7 @@ static_assert(TSA_MODEL_STAGING_BYTES == sizeof(tsa_coil_lut_t), "staging holds 
 static_assert(PREISACH_PARAMS_HEADER + 4u * PREISACH_MAX_CELLS <= STAGED_TABLE_OFFSET, "staged params");
 static_assert(STAGED_TABLE_OFFSET + PREISACH_TABLE_BYTES <= TSA_MODEL_STAGING_BYTES, "staged table");
 static_assert(TSA_MODEL_PREISACH_MAX_LEVELS <= TSA_PREISACH_MAX_LEVELS, "device L within the operator's");
+static_assert(2 * TSA_PREISACH_SUBDIVIDE_MAX_LEVELS <= TSA_MODEL_PREISACH_MAX_LEVELS, "a subdivided grid fits the table");
 static_assert(PREISACH_PARAMS_HEADER == 16, "wire layout of the staged Preisach header");
 // The RAM figures of models.h's header comment.
 static_assert(PREISACH_TABLE_BYTES == 660 && PREISACH_TABLE_HEADER == 180, "models.h: Preisach table 660 B");
@@ -125,7 +126,8 @@ static tsa_status_t commit_preisach(uint8_t channel, uint16_t size, uint8_t *che
     // zero-initialised predicted output as a model value (an intermittent 2.0 deg mismatch in
     // tests/test_fw_models.py when a telemetry tick fell into the copy).
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { if (hyst.status != MODEL_NONE) hyst.status = MODEL_SWAPPING; }
-    memcpy(hyst_table_bytes, fresh, PREISACH_TABLE_HEADER + 4u * cells);
+    // the table's grid may subdivide a coarse plane (L <= 7: at most 14 grid levels, within the 15 held)
+    memcpy(hyst_table_bytes, fresh, PREISACH_TABLE_HEADER + 4u * (fresh->levels * (fresh->levels + 1u) / 2u));
     tsa_preisach_state_init(&hyst_state, hyst_table());
     float out = 0.0f;
     tsa_preisach_output(hyst_table(), &hyst_state, &out);
@@ -466,7 +468,7 @@ void report(tsa_msg_models_t *out)
     {
         telemetry_sample(&t);
         out->hyst_feeds = hyst.feeds;
-        out->hyst_levels = hyst.status != MODEL_NONE ? hyst_table()->levels : 0;
+        out->hyst_levels = hyst.status != MODEL_NONE ? hyst_table()->model_levels : 0;
         out->tcs_points = tcs.status != MODEL_NONE ? tcs_fixed.n_points : 0;
     }
     out->hyst_desired = t.hyst_desired;

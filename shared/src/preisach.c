@@ -19,8 +19,9 @@ _Static_assert(sizeof(((tsa_preisach_state_t *)0)->outputs) == TSA_PREISACH_MAX_
                    sizeof(((tsa_preisach_state_t *)0)->corrections) == TSA_PREISACH_MAX_EXTREMA * sizeof(int32_t) &&
                    sizeof(((tsa_preisach_state_t *)0)->cells) == TSA_PREISACH_MAX_EXTREMA,
                "per-extremum cache literal sizes must equal TSA_PREISACH_MAX_EXTREMA");
-_Static_assert(sizeof(((tsa_preisach_table_t *)0)->node_inputs) == (TSA_PREISACH_MAX_LEVELS + 1) * sizeof(float),
-               "node_inputs[] literal size must equal TSA_PREISACH_MAX_LEVELS + 1");
+_Static_assert(sizeof(((tsa_preisach_table_t *)0)->node_inputs) == TSA_PREISACH_MAX_LEVELS * sizeof(float),
+               "node_inputs[] literal size must equal TSA_PREISACH_MAX_LEVELS");
+_Static_assert(2 * TSA_PREISACH_SUBDIVIDE_MAX_LEVELS <= TSA_PREISACH_MAX_LEVELS, "a subdivided grid fits the table");
 _Static_assert(TSA_PREISACH_FRACTION_ONE == 65535L && (long)TSA_PREISACH_MAX_LEVELS * 65536L < 16777216L,
                "plane positions must be exact in a float");
 
@@ -169,12 +170,50 @@ tsa_status_t tsa_preisach_geometry(const tsa_preisach_params_t *params, float *i
     return TSA_OK;
 }
 
+/* Density of parameter cell (row r, column c), 1-based. */
+static float param_density(const tsa_preisach_params_t *p, int r, int c)
+{
+    return p->density[(unsigned)r * (unsigned)(r - 1) / 2u + (unsigned)(c - 1)];
+}
+
+/* Output slope limit per grid cell, as a multiple of the output range, above which the table is
+ * subdivided: half a fraction step (0.5 / 65535) times 1.25 is 9.5e-6 of the range, under the
+ * issue's 1e-5 with room for the count rounding. */
+#define SUBDIVIDE_SLOPE 1.25f
+
+/* Grid cells per parameter cell edge (docs/hysteresis.md, section 3a, "Resolution"). Along a
+ * rising move in parameter row R the output's slope per cell width is 2 l x (density mass along
+ * alpha = v) <= 2 (off_R + 2 T_R), off_R the mass of the row's off-diagonal cells, T_R its diagonal
+ * triangle's (reached at the top of the diagonal cell, the move starting at i_lo); a falling move
+ * in column C alike with the column's cells above the diagonal. The output range (initial output
+ * to the output at i_max) is 2 H, H the mass of rho and mu. So the slope per cell is at most
+ * rho_1 = max(off + 2 T) / H times the range (<= 2), per grid cell of a k-fold subdivision
+ * rho_1 / k: k = 2 brings every plane to <= 1 (a miss of at most 7.6e-6 of the range). Masses
+ * in units of l^2 (the geometry is common). Only rows and columns above m are crossed by a move
+ * (inputs >= i_min). */
+static uint8_t subdivision_of(const tsa_preisach_params_t *p)
+{
+    int levels = p->levels, m = p->expanded_columns, r, c;
+    float range_mass = 0.0f, steepest = 0.0f;
+    if (levels > TSA_PREISACH_SUBDIVIDE_MAX_LEVELS) return 1;
+    for (r = m + 1; r <= levels; ++r) {
+        float row = fabsf(param_density(p, r, r)), column = row; /* 2 T = d l^2 */
+        for (c = 1; c < r; ++c) row += fabsf(param_density(p, r, c));
+        for (c = r + 1; c <= levels; ++c) column += fabsf(param_density(p, c, r));
+        range_mass += row - 0.5f * fabsf(param_density(p, r, r)); /* off + T */
+        if (row > steepest) steepest = row;
+        if (column > steepest) steepest = column;
+    }
+    return (steepest > SUBDIVIDE_SLOPE * range_mass) ? 2u : 1u;
+}
+
 tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_preisach_params_t *params)
 {
     float i_lo, edge, area_full, area_diag, mass_sum = 0.0f, per_count;
     tsa_status_t st;
     int r, c;
     int levels, m;
+    uint8_t shift; /* log2 of the subdivision: a grid row r (0-based) is parameter row r >> shift */
     if (table == NULL || params == NULL) return TSA_ERR_NULL;
     table->ready = 0;
     st = tsa_preisach_geometry(params, &i_lo, &edge);
@@ -188,7 +227,7 @@ tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_prei
     area_diag = 0.5f * area_full;
     for (r = 1; r <= levels; ++r) {
         for (c = 1; c <= r; ++c) {
-            float d = params->density[(unsigned)r * (unsigned)(r - 1) / 2u + (unsigned)(c - 1)];
+            float d = param_density(params, r, c);
             if (!is_finite(d)) return TSA_ERR_NAN;
             if (r > m) { /* rho and mu carry the sign of the case; sigma is free */
                 if (params->sign_case == TSA_PREISACH_CASE_INCREASING && d < 0.0f) return TSA_ERR_PARAM;
@@ -198,8 +237,21 @@ tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_prei
         }
     }
     if (!is_finite(mass_sum)) return TSA_ERR_PARAM; /* masses beyond the float range */
-    table->levels = params->levels;
-    table->expanded_columns = params->expanded_columns;
+    table->subdivision = subdivision_of(params);
+    shift = (uint8_t)(table->subdivision >> 1);
+    table->model_levels = params->levels;
+    table->model_columns = params->expanded_columns;
+    table->reserved = 0;
+    /* the grid: the same plane, the same density function, cells of edge l / k */
+    levels = levels << shift;
+    m = m << shift;
+    if (shift) {
+        edge *= 0.5f;
+        area_full = edge * edge;
+        area_diag = 0.5f * area_full;
+    }
+    table->levels = (uint8_t)levels;
+    table->expanded_columns = (uint8_t)m;
     table->sign_case = params->sign_case;
     table->i_lo = i_lo;
     table->i_min = params->i_min;
@@ -218,11 +270,11 @@ tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_prei
         table->bias_counts = (fabsf(b) < 0.5f * COUNT_FULL_SCALE) ? (int32_t)b : BIAS_FAR;
     }
     /* Triangle [c, r] = triangle [c, r-1] + triangle [c+1, r] - triangle [c+1, r-1] + cell (r, c+1)
-     * (1-based cell row r, column c+1), exact in integers from the rounded cell masses. Built by
-     * increasing r, decreasing c. */
+     * (1-based grid cell row r, column c+1, the density of its parameter cell), exact in integers
+     * from the rounded cell masses. Built by increasing r, decreasing c. */
     for (r = 1; r <= levels; ++r) {
         for (c = r - 1; c >= 0; --c) {
-            float d = params->density[(unsigned)r * (unsigned)(r - 1) / 2u + (unsigned)c];
+            float d = param_density(params, ((r - 1) >> shift) + 1, (c >> shift) + 1);
             float cell = d * ((c + 1 == r) ? area_diag : area_full) * table->counts_per_output;
             int32_t v = (int32_t)(cell + (cell < 0.0f ? -0.5f : 0.5f));
             v += node(table, r - 1, c) - node(table, r - 1, c + 1);
@@ -232,8 +284,7 @@ tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_prei
     }
     table->total = node(table, levels, 0);
     memset(table->node_inputs, 0, sizeof table->node_inputs);
-    for (r = 0; r <= levels; ++r) table->node_inputs[r] = i_lo + (float)r * edge;
-    table->node_inputs[levels] = params->i_max; /* the end node is i_max exactly, not by rounding */
+    for (r = 0; r < levels; ++r) table->node_inputs[r] = i_lo + (float)r * edge;
     table->ready = 1;
     return TSA_OK;
 }
@@ -1378,7 +1429,7 @@ tsa_status_t tsa_preisach_inverse_alg1(const tsa_preisach_table_t *table, const 
     if (!is_finite(desired) || !is_finite(config->step) || !is_finite(config->step_tolerance) ||
         !is_finite(config->output_tolerance))
         return TSA_ERR_NAN;
-    if (!(config->step > 0.0f) || config->step >= (table->i_max - table->i_lo) / (float)table->levels ||
+    if (!(config->step > 0.0f) || config->step >= (table->i_max - table->i_lo) / (float)table->model_levels ||
         config->step_tolerance < 0.0f || config->output_tolerance < 0.0f || config->max_steps == 0)
         return TSA_ERR_PARAM;
     cur = *state;

@@ -65,15 +65,27 @@ typedef struct {
  * the input is resolved to l / 65535, rounded to nearest. */
 #define TSA_PREISACH_FRACTION_ONE 65535
 
+/* Subdivided grid (docs/hysteresis.md, section 3a, "Resolution"): the table may be built on a
+ * grid finer than the parameters' plane, each parameter cell cut into k x k grid cells carrying
+ * its density (the same operator: the density function, i_lo, i_min and i_max are unchanged).
+ * tsa_preisach_table_init takes k = 2 when a parameter cell's line mass is steep enough that half
+ * a fraction step would miss 1e-5 of the output range (at most twice the range per cell, half
+ * that per grid cell), for L <= TSA_PREISACH_SUBDIVIDE_MAX_LEVELS only, so that a grid never
+ * exceeds 2 x 7 = 14 levels: a table a device sizes for its own L_max >= 14 holds it (the
+ * firmware's is 15, tsa/messages.h). The table's levels, expanded_columns, edge, the state's
+ * cells and fractions and every tsa_preisach_position_t are on the grid; model_levels and
+ * model_columns keep the parameters' L and m. */
+#define TSA_PREISACH_SUBDIVIDE_MAX_LEVELS 7
+
 typedef struct {
-    uint8_t levels;
-    uint8_t expanded_columns;
+    uint8_t levels;           /* grid levels L' = model_levels x subdivision */
+    uint8_t expanded_columns; /* grid columns below i_min, m' = model_columns x subdivision */
     uint8_t sign_case;
     uint8_t ready;            /* 1 after a successful tsa_preisach_table_init */
     float i_lo;               /* i_ext (m >= 1) or i_min (m = 0) */
     float i_min;
     float i_max;
-    float edge;               /* l = (i_max - i_lo) / L */
+    float edge;               /* grid edge l' = (i_max - i_lo) / L' = l / subdivision */
     float position_scale;     /* 65535 / l: input offset -> plane position in fraction steps */
     float fraction_edge;      /* l / 65535: one fraction step as an input */
     float bias;
@@ -81,7 +93,11 @@ typedef struct {
     float counts_per_output;  /* 1 / count_value */
     int32_t total;            /* F(i_max, i_lo) in counts: the output at i_max is bias + total */
     int32_t bias_counts;      /* bias / count_value when within +-2^28 counts, else INT32_MIN */
-    float node_inputs[33];    /* i_lo + r l, r = 0 .. L (grid node inputs; L + 1 used) */
+    float node_inputs[32];    /* i_lo + r l', r = 0 .. L' - 1 (the grid cells' lower nodes) */
+    uint8_t model_levels;     /* the parameters' L */
+    uint8_t model_columns;    /* the parameters' m */
+    uint8_t subdivision;      /* k: grid cells per parameter cell edge (1 or 2) */
+    uint8_t reserved;
     /* F in counts at the nodes x = i_lo + r l, y = i_lo + c l, 0 <= c < r <= L, index
      * r (r - 1) / 2 + c (F is 0 when c = r). L (L + 1) / 2 entries used. */
     int32_t everett[528];
@@ -117,7 +133,7 @@ typedef struct {
 #define TSA_PREISACH_BOUND_MAX 255 /* bound_lo / bound_hi: the plane limit i_max */
 
 typedef struct {
-    uint8_t cell;             /* 0 .. L - 1 */
+    uint8_t cell;             /* 0 .. L' - 1 (grid) */
     uint8_t reserved;
     uint16_t fraction;        /* 0 .. TSA_PREISACH_FRACTION_ONE */
     /* Written by the inverse: the stack entries (0-based, extrema[]) whose inputs bound the move
@@ -140,7 +156,8 @@ typedef struct {
 /* i_lo and l of a parameter set (TSA_ERR_PARAM / TSA_ERR_SIZE when the geometry is invalid). */
 tsa_status_t tsa_preisach_geometry(const tsa_preisach_params_t *params, float *i_lo, float *edge);
 
-/* Validates params (sizes, finite values, sign case on rho and mu) and fills the Everett table. */
+/* Validates params (sizes, finite values, sign case on rho and mu), chooses the grid (above) and
+ * fills the Everett table on it. */
 tsa_status_t tsa_preisach_table_init(tsa_preisach_table_t *table, const tsa_preisach_params_t *params);
 
 /* Initial memory curve: e_1 = i_min. */
@@ -201,17 +218,18 @@ tsa_status_t tsa_preisach_inverse_counts(const tsa_preisach_table_t *table, cons
  * reachable output, |U| <= 2^29). TSA_ERR_NAN for a non-finite desired output. */
 tsa_status_t tsa_preisach_counts_of(const tsa_preisach_table_t *table, float desired, int32_t *counts);
 
-/* The input of a position, i_lo + (cell + fraction / 65535) l (TSA_ERR_RANGE: cell >= L). */
+/* The input of a position, i_lo + (cell + fraction / 65535) l' (grid; TSA_ERR_RANGE: cell >= L'). */
 tsa_status_t tsa_preisach_input_of(const tsa_preisach_table_t *table, const tsa_preisach_position_t *position,
                                    float *input);
 
 /* origin + (cell + fraction / 65535) edge in the caller's integer units (e.g. encoder counts in
- * Q8: origin = i_lo cpr 256, edge = l cpr 256), within one unit, by integer arithmetic only.
+ * Q8: origin = i_lo cpr 256, edge = the table's grid edge l' cpr 256), within one unit, by integer arithmetic only.
  * TSA_ERR_RANGE unless |origin| <= 2^30, |edge| < 2^25 and cell < 32. */
 tsa_status_t tsa_preisach_position_scaled(const tsa_preisach_position_t *position, int32_t origin, int32_t edge,
                                           int32_t *value);
 
-/* The dissertation's Algorithm 1 (reference for comparison): steps of omega with a quadratic
+/* The dissertation's Algorithm 1 (reference for comparison): steps of omega (below the parameters'
+ * cell edge l, whatever the grid) with a quadratic
  * fit of the output change predicting the remaining step. *evaluations counts forward
  * evaluations. TSA_ERR_UNREACHABLE (input clamped, written) or TSA_ERR_NO_CONVERGE (last input
  * written) when it does not finish. */
