@@ -60,13 +60,14 @@ def random_model(rng: np.random.Generator, levels: int, m: int, case: int, bias:
     return PreisachModel(levels, m, 0.0, 6.0, case, dens, bias)
 
 
-def position_allowance(model: PreisachModel) -> float:
+def position_allowance(model: PreisachModel, op: PreisachOperator) -> float:
     """The C operator's fixed-point input resolution (tsa/preisach.h: a position is rounded to
-    l / 65535) as an output bound: each extremum moves by at most half a step, and the output's
-    sensitivities to the extrema add up to at most 4 max|density| (i_max - i_lo) (strips of the
-    plane along the memory curve). Below 1e-6 of the span for the device's L >= 15; it matters
-    for the coarse grids (L = 3, 6) of these tests."""
-    half_step = 0.5 * model.edge / float(lib.TSA_PREISACH_FRACTION_ONE)
+    l' / 65535, l' the edge of the table's grid: l, or l / 2 on a subdivided coarse plane) as an
+    output bound: each extremum moves by at most half a step, and the output's sensitivities to
+    the extrema add up to at most 4 max|density| (i_max - i_lo) (strips of the plane along the
+    memory curve). Below 1e-6 of the span for the device's L >= 15; it matters for the coarse
+    grids (L = 3, 6) of these tests."""
+    half_step = 0.5 * float(op._table.edge) / float(lib.TSA_PREISACH_FRACTION_ONE)
     return 4.0 * float(np.abs(model.density).max()) * (model.i_max - model.i_lo) * half_step
 
 
@@ -115,7 +116,7 @@ def test_table_matches_per_cell_off_grid(levels: int, m: int, case: int) -> None
     y_cell = op.simulate(x, per_cell=True)
     y_numpy = model.simulate(x)
     span = y_numpy.max() - y_numpy.min()
-    assert np.max(np.abs(y_table - y_numpy)) <= 1e-5 * span + position_allowance(model)
+    assert np.max(np.abs(y_table - y_numpy)) <= 1e-5 * span + position_allowance(model, op)
     assert np.max(np.abs(y_cell - y_numpy)) <= 2e-5 * span
     # Signed areas of the C reference equal the numpy matrix's last row.
     a = signed_area_matrix(x, levels, m, 0.0, 6.0)[-1]
@@ -146,7 +147,7 @@ def test_wiping_out() -> None:
         op = PreisachOperator(model)
         yc = op.simulate(np.r_[h, v, w])[-w.size :]
         assert np.allclose(y1, y2, atol=1e-9)
-        assert np.allclose(yc, y2, atol=1e-5 * (np.ptp(y2) + 1.0) + position_allowance(model))
+        assert np.allclose(yc, y2, atol=1e-5 * (np.ptp(y2) + 1.0) + position_allowance(model, op))
         # A minimum wipes the excursions above it that came after the last larger maximum.
         inner = rng.uniform(2.0, v, 30)
         p = 1.5
