@@ -13,6 +13,7 @@ from typing import Any
 import pytest
 
 from tsactl import protocol as p
+from tsactl import telemetry
 
 ROOT = Path(__file__).resolve().parent.parent
 FW_ELF = ROOT / "build" / "firmware" / "tsa_firmware.elf"
@@ -54,6 +55,9 @@ class FwLink:
     keep_telemetry: bool = True
 
     def __post_init__(self) -> None:
+        # telemetry reports encoder counts; turns use the channel blocks' counts_per_rev, tracked
+        # through set_params below (the device boots with the defaults)
+        self.counts_per_rev = list(telemetry.DEFAULT_COUNTS_PER_REV)
         self.ser = self.board.open_serial(timeout=0.02)
         self.dec = p.FrameDecoder()
         self.replies: list[p.Frame] = []
@@ -71,7 +75,7 @@ class FwLink:
         for f in self.dec.feed(data):
             if f.type == p.MSG_IDS["telemetry"]:
                 if self.keep_telemetry:
-                    self.telemetry.append(f.fields() | {"seq": f.seq})
+                    self.telemetry.append(telemetry.frame_in_units(f.fields(), self.counts_per_rev) | {"seq": f.seq})
             elif f.type == p.MSG_IDS["boot"]:
                 self.boots.append(f.fields())
             else:
@@ -114,7 +118,10 @@ class FwLink:
         if base is None:
             base = self.get_params(block, channel)
         data = p.pack_params(block, values, base=base)
-        return self.call("set_params", block=p.block_id(block), channel=channel, len=len(data), data=data)
+        reply = self.call("set_params", block=p.block_id(block), channel=channel, len=len(data), data=data)
+        if block == "channel":
+            self.counts_per_rev[channel] = float(p.unpack_params("channel", data)["counts_per_rev"])
+        return reply
 
     def get_params(self, block: str, channel: int = 0) -> dict[str, Any]:
         r = self.call("get_params", block=p.block_id(block), channel=channel)

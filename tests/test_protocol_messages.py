@@ -33,35 +33,64 @@ def test_every_payload_struct_has_a_message_id_and_fits_a_frame() -> None:
 
 
 def test_telemetry_layout_matches_documented_struct_format() -> None:
-    # docs/protocol.md: u32 tick, f32 setpoint[4], f32 measured[4], i16 effort_mv[4], u8 faults[4], 4 x u16,
-    # then the compact sensor/model fields: i16, u16, 2 x i16.
+    # docs/protocol.md (protocol 3): u32 tick, i32 setpoint_counts[4], i32 measured_counts[4],
+    # i16 effort_mv[4], u8 faults[4], then the compact sensor/model fields: i16, u16, 2 x i16.
+    # Counts beyond 16 bits (25 rev x 2,500 counts) and negative ones must survive.
     values = dict(
         tick=123456,
-        setpoint_turns=[1.5, -2.25, 3.0, 0.125],
-        measured_turns=[1.0, -2.0, 2.5, 0.0],
+        setpoint_counts=[62_500, -5_625, 7_500, 312],
+        measured_counts=[70_000, -5_000, 6_250, 0],
         effort_mv=[1200, -3400, 0, 12000],
         faults=[0, 1, 8, 0x20],
-        frames_ok=11,
-        crc_errors=2,
-        rx_overruns=3,
-        duplicates=4,
         sensor_adc0_centi=4550,
         length_centi_mm=12025,
         hyst_desired_centi=3000,
         hyst_predicted_centi=-2950,
     )
     ref = struct.pack(
-        "<I4f4f4h4B4HhHhh",
+        "<I4i4i4h4BhHhh",
         values["tick"],
-        *values["setpoint_turns"],
-        *values["measured_turns"],
+        *values["setpoint_counts"],
+        *values["measured_counts"],
         *values["effort_mv"],
         *values["faults"],
-        11, 2, 3, 4,
         4550, 12025, 3000, -2950,
     )
+    assert len(ref) == 56 == p.payload_size("telemetry")
     assert p.pack("telemetry", **values) == ref
     assert p.unpack("telemetry", ref) == values
+
+
+def test_telemetry_turns_are_counts_over_counts_per_rev() -> None:
+    """The host's bulk decoding (TelemetryBuffer) and the single-frame one agree with counts /
+    counts_per_rev computed here, per channel, with each frame's own counts_per_rev."""
+    from tsactl import telemetry
+    from tsactl.board import TelemetryBuffer
+    from tsactl.link import Telemetry
+
+    cpr_a, cpr_b = (2500.0, 2500.0, 1000.0, 4096.0), (2500.0, 500.0, 1000.0, 4096.0)
+    frames = [dict(tick=10 + k, setpoint_counts=[62_500 + k, -7, 1000 * k, 3],
+                   measured_counts=[70_001, -5_000 - k, 0, 4096 * k], effort_mv=[1, -2, 3, -4], faults=[0, 2, 0, 0])
+              for k in range(3)]
+    buf = TelemetryBuffer()
+    buf.counts_per_rev = cpr_a
+    buf.add(Telemetry(1, p.pack("telemetry", **frames[0])))
+    buf.add(Telemetry(2, p.pack("telemetry", **frames[1])))
+    buf.counts_per_rev = cpr_b  # channel 2's block changed: later frames use the new value
+    buf.add(Telemetry(3, p.pack("telemetry", **frames[2])))
+    out = buf.take()
+    cprs = [cpr_a, cpr_a, cpr_b]
+    for k, f in enumerate(frames):
+        for c in range(4):
+            assert out["setpoint_rev"][k, c] == f["setpoint_counts"][c] / cprs[k][c]
+            assert out["measured_rev"][k, c] == f["measured_counts"][c] / cprs[k][c]
+            assert out["effort_V"][k, c] == f["effort_mv"][c] / 1000.0
+        single = telemetry.frame_in_units(p.unpack("telemetry", p.pack("telemetry", **f)), cprs[k])
+        assert single["setpoint_turns"] == [f["setpoint_counts"][c] / cprs[k][c] for c in range(4)]
+        assert single["measured_turns"] == [f["measured_counts"][c] / cprs[k][c] for c in range(4)]
+    assert out["tick"].tolist() == [10, 11, 12] and out["seq"].tolist() == [1, 2, 3]
+    with pytest.raises(ValueError, match="counts_per_rev"):
+        telemetry.frame_in_units(p.unpack("telemetry", p.pack("telemetry", **frames[0])), [2500.0, 0.0, 1.0, 1.0])
 
 
 def test_stream_setpoints_layout() -> None:

@@ -29,7 +29,7 @@ struct ChannelGains {        // derived from tsa_params_channel_t by apply_chann
     float inv_cpr;            // for reporting: turns per count
     float cpr;
     float limit_min, limit_max;  // turns, for clamping incoming setpoints
-    float mv_per_duty;        // for reporting the effort
+    int32_t mv_per_duty_q16;  // for reporting the effort: millivolts per PWM count, Q16
 };
 
 void init(const tsa_params_global_t &g, const tsa_params_channel_t ch[TSA_NUM_CHANNELS]);
@@ -69,8 +69,8 @@ struct Snapshot {
 void snapshot(Snapshot *out);
 uint32_t tick_count();
 
-// Telemetry frame prepared by the tick; true (and *out filled) once per decimation period.
-bool take_telemetry(tsa_msg_telemetry_t *out);
+// Telemetry: every decimation period the tick queues a tsa_msg_telemetry_t frame in the UART's
+// TX ring itself (never taking the room of a reply; skipped frames counted in telemetry_dropped).
 
 struct Timing {
     uint32_t cycles_sum, count;  // since the last take_timing(reset=true)
@@ -85,7 +85,7 @@ uint32_t now_cycles();
 void note_sleep(uint32_t cycles);  // main loop: cycles spent asleep (minus tick ISR time)
 bool tick_ran_while_sleeping(uint16_t *cycles);
 void set_sleeping(bool sleeping);  // main loop: about to sleep / woke up
-bool telemetry_pending();
+bool telemetry_pending();  // false: no frame waits for the main loop (kept for idle())
 
 }  // namespace control
 

@@ -15,8 +15,16 @@ bool available();  // a received byte is waiting
 uint16_t rx_count();  // bytes waiting
 // The RX ISR wakes the main loop once this many bytes wait (1 = every byte).
 void set_rx_wake_threshold(uint8_t bytes);
-// Queue n bytes: all or nothing (false when the ring lacks space). Never blocks.
+// Queue n bytes: all or nothing (false when the ring lacks space). Never blocks. Main loop and
+// tick may both write (see write_unsolicited).
 bool write(const uint8_t *data, uint8_t n);
+// Queue a whole frame (tsa/frame.h layout, as tsa_frame_encode makes it) without a frame buffer:
+// all or nothing, false when the ring lacks len + TSA_FRAME_OVERHEAD bytes. Never blocks.
+bool write_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len);
+// The same for an unsolicited frame (BOOT, telemetry) with the device's own sequence counter,
+// queued only if `keep_free` bytes stay free after it. Safe from the tick ISR: writers reserve
+// their bytes atomically and the UART sends them once every writer has committed.
+bool write_unsolicited(uint8_t type, const uint8_t *payload, uint8_t len, uint16_t keep_free);
 uint16_t tx_free();
 bool tx_empty();  // every queued byte has been handed to the UART (UDR0 / shift register)
 uint32_t overruns();        // bytes lost: RX ring full or hardware data overrun

@@ -12,7 +12,12 @@
 #include "motor.h"
 #include "pins.h"
 #include "sensors.h"
+#include "uart.h"
 #include "wake.h"
+
+extern "C" {
+#include "tsa/frame.h"
+}
 
 namespace {
 
@@ -59,18 +64,22 @@ uint32_t lease_elapsed_us;
 uint8_t lease_armed;           // set by the first valid frame
 uint16_t telemetry_decimation;
 uint16_t telemetry_countdown;
-volatile uint8_t telemetry_ready;
 
-struct RawTelemetry {          // integers copied by the tick, converted by the main loop
-    uint32_t tick;
-    int32_t setpoint[TSA_NUM_CHANNELS];
-    int32_t position[TSA_NUM_CHANNELS];
-    int16_t duty[TSA_NUM_CHANNELS];
-    uint8_t faults[TSA_NUM_CHANNELS];
-    sensors::Raw sensors;
-    models::Telemetry model;
+// Telemetry: the tick builds the frame in the wire layout (counts, effort in mV by an integer
+// multiply) and queues it in the TX ring itself (uart::write_unsolicited), so a main loop busy
+// with stream commands for a few ticks does not make it skip frames, and no frame is kept in RAM.
+// Last conversions of the sensor readings to the frame's compact fields (apply_global
+// invalidates them): a reading that did not change since the previous frame is not converted
+// again.
+struct SensorMemo {
+    uint8_t valid;          // the keys below describe the conversions held
+    uint8_t ads_valid_key;  // Raw.ads_valid of the held length
+    uint16_t adc0_key;      // Raw.adc0_code, bit 15 set when Raw.adc0_valid
+    uint16_t ads_key;       // Raw.ads_code
+    int16_t adc0_centi;
+    uint16_t length_centi;
 };
-RawTelemetry raw_telemetry;
+SensorMemo sensor_memo;
 const tsa_params_global_t *global_params;  // main's active global block (sensor transfer functions)
 
 volatile uint8_t in_tick;
@@ -80,6 +89,15 @@ uint16_t t_cycles_max;
 uint16_t t_sleep_tick_cycles;
 uint8_t t_tick_in_sleep;
 uint32_t sleep_cycles_total;
+
+// An int32 that orders like the float (not NaN): sign-magnitude to two's complement; -0.0 and
+// +0.0 both map to 0, so comparisons agree with the float ones exactly.
+inline int32_t float_key(float f)
+{
+    int32_t b;
+    memcpy(&b, &f, sizeof(b));
+    return b < 0 ? (int32_t)((b ^ 0x7FFFFFFFL) + 1) : b;
+}
 
 inline uint8_t stream_used() { return (uint8_t)((stream_head - stream_tail) & (FW_STREAM_ROWS - 1u)); }
 
@@ -219,21 +237,53 @@ void control_channel(uint8_t c, int16_t raw, const int32_t *row)
 
 uint32_t telemetry_dropped;
 
-void fill_telemetry()
+int16_t centi(float v);
+
+void send_telemetry()
 {
-    if (telemetry_ready) {
-        telemetry_dropped++;  // the previous frame was never sent: the line is saturated
+    tsa_msg_telemetry_t t;
+    t.tick = ticks;
+    const ChannelState *s = state;
+    const control::ChannelGains *g = gains;
+    int32_t *sp = t.setpoint_counts, *pos = t.measured_counts;
+    int16_t *mv = t.effort_mv;
+    uint8_t *faults = t.faults;
+    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c, ++s, ++g) {
+        *sp++ = s->setpoint;
+        *pos++ = s->position;
+        // |duty| <= 800, mv_per_duty_q16 <= 37.5 mV x 65536 (30 V): the product fits 32 bits;
+        // >> 16 is a byte move (>> 12 was a 12-step loop)
+        *mv++ = (int16_t)(((int32_t)s->duty * g->mv_per_duty_q16 + 0x8000L) >> 16);
+        *faults++ = s->faults;
     }
-    raw_telemetry.tick = ticks;
-    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-        raw_telemetry.setpoint[c] = state[c].setpoint;
-        raw_telemetry.position[c] = state[c].position;
-        raw_telemetry.duty[c] = state[c].duty;
-        raw_telemetry.faults[c] = state[c].faults;
+    sensors::Raw r;
+    sensors::sample(&r);
+    SensorMemo &m = sensor_memo;
+    uint16_t adc0_key = (uint16_t)(r.adc0_code | (r.adc0_valid ? 0x8000u : 0u));
+    if (!m.valid || m.adc0_key != adc0_key) {
+        m.adc0_key = adc0_key;
+        m.adc0_centi = centi(sensors::adc0_value(r, *global_params));
     }
-    sensors::sample(&raw_telemetry.sensors);
-    models::telemetry_sample(&raw_telemetry.model);
-    telemetry_ready = 1;
+    uint8_t ads_valid = r.ads_valid ? 1 : 0;
+    if (!m.valid || m.ads_key != (uint16_t)r.ads_code || m.ads_valid_key != ads_valid) {
+        m.ads_key = (uint16_t)r.ads_code;
+        m.ads_valid_key = ads_valid;
+        float mm = sensors::length_mm(r, *global_params);
+        m.length_centi = isnan(mm) ? (uint16_t)TSA_TELEMETRY_NONE_U
+                                   : (uint16_t)lrintf(mm <= 0.0f ? 0.0f : (mm >= 655.34f ? 65534.0f : mm * 100.0f));
+    }
+    m.valid = 1;
+    t.sensor_adc0_centi = m.adc0_centi;
+    t.length_centi_mm = m.length_centi;
+    models::Telemetry model;
+    models::telemetry_sample(&model);
+    t.hyst_desired_centi = centi(model.hyst_desired);
+    t.hyst_predicted_centi = centi(model.hyst_predicted);
+    // Never the room a command reply needs: on a saturated line replies still go out and
+    // telemetry frames are dropped (counted, DIAG.telemetry_dropped).
+    if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&t, sizeof(t), TSA_FRAME_MAX_BYTES)) {
+        telemetry_dropped++;
+    }
 }
 
 // Telemetry's compact form: hundredths, saturated to the int16 range, NaN -> TSA_TELEMETRY_NONE.
@@ -325,7 +375,7 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
 
     if (telemetry_decimation != 0 && --telemetry_countdown == 0) {
         telemetry_countdown = telemetry_decimation;
-        fill_telemetry();
+        send_telemetry();
     }
 
     // TCNT1 restarted at the compare match: it counts the time since the tick was due.
@@ -362,6 +412,7 @@ void apply_global(const tsa_params_global_t &g)
         telemetry_countdown = g.telemetry_decimation;
         global_params = &g;
     }
+    sensor_memo.valid = 0;  // new transfer functions
     sensors::apply(g);
 }
 
@@ -400,7 +451,7 @@ void apply_channel(uint8_t c, const tsa_params_channel_t &p, const tsa_params_gl
     k.cpr = cpr;
     k.limit_min = p.limit_min_rev;
     k.limit_max = p.limit_max_rev;
-    k.mv_per_duty = g.supply_voltage_v * 1000.0f / (float)(PWM_TOP + 1u);
+    k.mv_per_duty_q16 = lrintf(g.supply_voltage_v * 1000.0f / (float)(PWM_TOP + 1u) * 65536.0f);
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         // A new counts-per-rev rescales the held setpoint so it stays the same in turns.
@@ -492,6 +543,13 @@ bool stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNE
     }
     uint8_t head = stream_head;
     uint8_t clamped = 0;
+    // Soft-limit checks on the floats' order-preserving integer keys: 20 values a frame, and a
+    // float comparison is a ~50-cycle library call on the AVR (the values are finite: to_turns).
+    int32_t key_min[TSA_NUM_CHANNELS], key_max[TSA_NUM_CHANNELS];
+    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+        key_min[c] = float_key(gains[c].limit_min);
+        key_max[c] = float_key(gains[c].limit_max);
+    }
     for (uint8_t r = 0; r < rows; ++r) {
         stream_kinds[head] = kinds;
         for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
@@ -501,10 +559,11 @@ bool stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNE
             }
             const ChannelGains &g = gains[c];
             float t = values[r][c];
-            if (t > g.limit_max) {
+            int32_t key = float_key(t);
+            if (key > key_max[c]) {
                 t = g.limit_max;
                 clamped |= (uint8_t)(1u << c);
-            } else if (t < g.limit_min) {
+            } else if (key < key_min[c]) {
                 t = g.limit_min;
                 clamped |= (uint8_t)(1u << c);
             }
@@ -626,37 +685,6 @@ uint32_t tick_count()
     return v;
 }
 
-bool take_telemetry(tsa_msg_telemetry_t *out)
-{
-    RawTelemetry raw;
-    bool ready = false;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
-    {
-        if (telemetry_ready) {
-            raw = raw_telemetry;
-            telemetry_ready = 0;
-            ready = true;
-        }
-    }
-    if (!ready) {
-        return false;
-    }
-    out->tick = raw.tick;
-    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-        out->setpoint_turns[c] = (float)raw.setpoint[c] * gains[c].inv_cpr;
-        out->measured_turns[c] = (float)raw.position[c] * gains[c].inv_cpr;
-        out->effort_mv[c] = (int16_t)lrintf((float)raw.duty[c] * gains[c].mv_per_duty);
-        out->faults[c] = raw.faults[c];
-    }
-    out->sensor_adc0_centi = centi(sensors::adc0_value(raw.sensors, *global_params));
-    float mm = sensors::length_mm(raw.sensors, *global_params);
-    out->length_centi_mm = isnan(mm) ? (uint16_t)TSA_TELEMETRY_NONE_U
-                                     : (uint16_t)lrintf(mm <= 0.0f ? 0.0f : (mm >= 655.34f ? 65534.0f : mm * 100.0f));
-    out->hyst_desired_centi = centi(raw.model.hyst_desired);
-    out->hyst_predicted_centi = centi(raw.model.hyst_predicted);
-    return true;
-}
-
 void take_timing(Timing *out, bool reset)
 {
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
@@ -714,7 +742,7 @@ bool tick_ran_while_sleeping(uint16_t *cycles)
 
 void set_sleeping(bool sleeping) { main_sleeping = sleeping ? 1 : 0; }
 
-bool telemetry_pending() { return telemetry_ready != 0; }
+bool telemetry_pending() { return false; }  // the tick queues its frames itself
 
 
 }  // namespace control

@@ -73,7 +73,6 @@ bool frame_is_resend;  // a query sent again: answer, but do not take another ca
 uint16_t stream_next_row;  // running index of the next row STREAM_SETPOINTS appends (mod 65536)
 uint8_t reply_next;
 uint32_t duplicates;
-uint8_t telemetry_seq;
 uint32_t last_rx_tick;
 uint16_t rx_timeout_ticks = 3;  // FW_RX_IDLE_TIMEOUT_US in ticks (at least 2)
 bool starve_watchdog;
@@ -105,23 +104,12 @@ union {
     tsa_msg_status_t status;
     tsa_msg_params_t params;
     tsa_msg_diag_t diag;
-    tsa_msg_telemetry_t telemetry;
     tsa_msg_models_t models;
 } out;
 float turns_rows[TSA_STREAM_MAX_TICKS][TSA_NUM_CHANNELS];
 
 // TX room telemetry needs: its frame plus a full reply kept free for commands.
 const uint16_t TELEMETRY_TX_ROOM = sizeof(tsa_msg_telemetry_t) + TSA_FRAME_OVERHEAD + TSA_FRAME_MAX_BYTES;
-
-void send_unsolicited(uint8_t type, const void *payload, uint8_t len)
-{
-    uint8_t buf[TSA_FRAME_MAX_BYTES];
-    size_t n = 0;
-    if (tsa_frame_encode(telemetry_seq, type, (const uint8_t *)payload, len, buf, sizeof(buf), &n) == TSA_OK &&
-        uart::write(buf, (uint8_t)n)) {
-        telemetry_seq++;
-    }
-}
 
 // Encode a reply into the reply cache and queue it. PING replies are not cached.
 void reply(uint8_t type, const void *payload, uint8_t len, bool cache = true)
@@ -643,23 +631,6 @@ void service_link()
     }
 }
 
-void service_telemetry()
-{
-    // Telemetry never takes the room a command reply needs: with the line saturated, replies
-    // still go out and telemetry frames are dropped (counted by the tick, DIAG.telemetry_dropped).
-    if (uart::tx_free() < TELEMETRY_TX_ROOM) {
-        return;  // keep the frame for the next pass (the tick overwrites it with a newer one)
-    }
-    if (!control::take_telemetry(&out.telemetry)) {
-        return;
-    }
-    out.telemetry.frames_ok = (uint16_t)decoder.stats.frames_ok;
-    out.telemetry.crc_errors = (uint16_t)decoder.stats.crc_errors;
-    out.telemetry.rx_overruns = (uint16_t)uart::overruns();
-    out.telemetry.duplicates = (uint16_t)duplicates;
-    send_unsolicited(TSA_MSG_ID_TELEMETRY, &out.telemetry, sizeof(out.telemetry));
-}
-
 // Sleep until there is work: a tick (periodic work: watchdog, receive timeout, telemetry),
 // enough received bytes to complete the frame being decoded, or the TX ring running empty.
 // Interrupts set fw_wake_flag for those only, so the main loop does not run once per byte or
@@ -725,14 +696,13 @@ int main()
     sei();
     control::start();
     fill_hello(&out.hello);
-    send_unsolicited(TSA_MSG_ID_BOOT, &out.hello, sizeof(out.hello));
+    uart::write_unsolicited(TSA_MSG_ID_BOOT, (const uint8_t *)&out.hello, sizeof(out.hello), 0);
     for (;;) {
         if (!starve_watchdog) {
             wdt_reset();
         }
         loop_count++;
         service_link();
-        service_telemetry();
         storage::save_step();
         idle();
     }

@@ -2,21 +2,37 @@
 
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <string.h>
 #include <util/atomic.h>
 
 #include "config.h"
 #include "wake.h"
 
+extern "C" {
+#include "tsa/crc16.h"
+#include "tsa/frame.h"
+}
+
+extern "C" {
+// The TX ring, named for the UDRE ISR's assembly below. 256 bytes: uint8_t indices wrap by themselves.
+uint8_t fw_tx_buf[FW_TX_RING_BYTES];
+volatile uint8_t fw_tx_head;  // written by the main loop
+volatile uint8_t fw_tx_tail;  // written by the UDRE ISR
+}
+static_assert(FW_TX_RING_BYTES == 256u, "the TX ring's indices are uint8_t and wrap by themselves");
+
 namespace {
 uint8_t rx_buf[FW_RX_RING_BYTES];
 volatile uint16_t rx_head;  // written by the RX ISR
 volatile uint16_t rx_tail;  // written by the main loop
-uint8_t tx_buf[FW_TX_RING_BYTES];
-volatile uint8_t tx_head;   // written by the main loop
-volatile uint8_t tx_tail;   // written by the UDRE ISR
 volatile uint16_t rx_lost;  // widened by overruns() (the ISR stays short)
 uint16_t rx_max;
 volatile uint8_t rx_wake_at = 1;  // wake the main loop once this many bytes wait
+// Writers (the main loop's replies, the tick's telemetry) reserve ring bytes, fill them, then
+// commit; fw_tx_head (what the UDRE ISR sends up to) moves once no reservation is unfilled.
+volatile uint8_t tx_reserved;  // end of the reserved bytes
+volatile uint8_t tx_writers;   // reservations not yet committed (the tick can nest in one)
+uint8_t unsolicited_seq;       // SEQ of BOOT and telemetry frames
 }  // namespace
 
 ISR(USART0_RX_vect)
@@ -40,16 +56,44 @@ ISR(USART0_RX_vect)
     }
 }
 
-ISR(USART0_UDRE_vect)
+// One interrupt per byte sent (the USART buffers one byte): at 1 kHz telemetry that is ~65,000
+// a second, so the ISR is hand-written: 43 cycles with entry and reti, where the compiler's
+// version took 69 (it saved r0, r1, RAMPZ, r24, r25 and recomputed the tail). It saves only
+// SREG, r30, r31; Z = fw_tx_buf + tail, and tail + 1 is recovered from Z's low byte.
+ISR(USART0_UDRE_vect, ISR_NAKED)
 {
-    uint8_t tail = tx_tail;
-    if (tail == tx_head) {
-        UCSR0B &= (uint8_t)~_BV(UDRIE0);
-        wake_main();  // the ring ran empty: room for replies and telemetry again
-        return;
-    }
-    UDR0 = tx_buf[tail];
-    tx_tail = (uint8_t)((tail + 1u) & (FW_TX_RING_BYTES - 1u));
+    asm volatile(
+        "push r30\n\t"
+        "in r30, __SREG__\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "lds r30, fw_tx_tail\n\t"
+        "lds r31, fw_tx_head\n\t"
+        "cp r30, r31\n\t"
+        "breq 1f\n\t"
+        "ldi r31, 0\n\t"
+        "subi r30, lo8(-(fw_tx_buf))\n\t"
+        "sbci r31, hi8(-(fw_tx_buf))\n\t"
+        "ld r31, Z\n\t"
+        "sts %[udr], r31\n\t"
+        "subi r30, lo8(fw_tx_buf - 1)\n\t"  // = tail + 1 (mod 256)
+        "sts fw_tx_tail, r30\n\t"
+        "rjmp 2f\n"
+        "1:\n\t"  // the ring ran empty: stop the interrupt, wake the main loop (room again)
+        "lds r30, %[ucsrb]\n\t"
+        "andi r30, %[no_udrie]\n\t"
+        "sts %[ucsrb], r30\n\t"
+        "ldi r30, 1\n\t"
+        "sts fw_wake_flag, r30\n"
+        "2:\n\t"
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "out __SREG__, r30\n\t"
+        "pop r30\n\t"
+        "reti\n\t"
+        :
+        : [udr] "n"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)),
+          [no_udrie] "n"(0xFF & ~_BV(UDRIE0)));
 }
 
 namespace uart {
@@ -120,28 +164,116 @@ bool available()
     return head != rx_tail;
 }
 
-bool tx_empty() { return tx_head == tx_tail; }
+bool tx_empty() { return fw_tx_head == fw_tx_tail && tx_writers == 0; }
 
-uint16_t tx_free()
+uint16_t tx_free() { return (uint16_t)((FW_TX_RING_BYTES - 1u) - (uint8_t)(tx_reserved - fw_tx_tail)); }
+
+namespace {
+// Interrupts off. Reserve n bytes of the ring, keeping `keep_free` more free; false: no room.
+inline bool reserve_locked(uint8_t n, uint16_t keep_free, uint8_t *start)
 {
-    return (uint16_t)((FW_TX_RING_BYTES - 1u) - (uint8_t)(tx_head - tx_tail));
+    uint16_t free_bytes = (uint16_t)((FW_TX_RING_BYTES - 1u) - (uint8_t)(tx_reserved - fw_tx_tail));
+    if (free_bytes < (uint16_t)(n + keep_free)) {
+        return false;
+    }
+    *start = tx_reserved;
+    tx_reserved = (uint8_t)(tx_reserved + n);
+    tx_writers++;
+    return true;
 }
+
+// The bytes of a reservation are written: once no writer is left, publish everything reserved
+// (a writer interrupted by the tick's telemetry is never overtaken: its bytes come first).
+inline void commit()
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        if (--tx_writers == 0) {
+            fw_tx_head = tx_reserved;
+            UCSR0B |= _BV(UDRIE0);  // read-modify-write shared with the UDRE ISR
+        }
+    }
+}
+
+// n bytes into the ring from `head` on, in at most two contiguous pieces (memcpy: ~7 cycles a
+// byte; a byte loop with the wrapping index took 16). Returns the index after them.
+uint8_t copy_in(uint8_t head, const uint8_t *data, uint8_t n)
+{
+    uint8_t to_end = (uint8_t)(FW_TX_RING_BYTES - head);  // 0 means 256
+    if (to_end == 0 || n <= to_end) {
+        memcpy(&fw_tx_buf[head], data, n);
+    } else {
+        memcpy(&fw_tx_buf[head], data, to_end);
+        memcpy(fw_tx_buf, data + to_end, (uint8_t)(n - to_end));
+    }
+    return (uint8_t)(head + n);
+}
+
+// Frame bytes (tsa/frame.h, as tsa_frame_encode lays them out) from `head` on; the CRC runs over
+// the caller's contiguous payload, so there is no frame buffer and no second copy.
+inline void put_frame(uint8_t head, uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
+{
+    const uint8_t header[3] = {len, seq, type};
+    uint16_t crc = tsa_crc16(tsa_crc16(TSA_CRC16_INIT, header, sizeof(header)), payload, len);
+    fw_tx_buf[head++] = TSA_FRAME_SYNC0;
+    fw_tx_buf[head++] = TSA_FRAME_SYNC1;
+    fw_tx_buf[head++] = len;
+    fw_tx_buf[head++] = seq;
+    fw_tx_buf[head++] = type;
+    head = copy_in(head, payload, len);
+    fw_tx_buf[head++] = (uint8_t)(crc & 0xFFu);
+    fw_tx_buf[head] = (uint8_t)(crc >> 8);
+}
+}  // namespace
 
 bool write(const uint8_t *data, uint8_t n)
 {
-    if (tx_free() < n) {
+    uint8_t head;
+    bool ok;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { ok = reserve_locked(n, 0, &head); }
+    if (!ok) {
         return false;
     }
-    uint8_t head = tx_head;
-    for (uint8_t i = 0; i < n; ++i) {
-        tx_buf[head] = data[i];
-        head = (uint8_t)((head + 1u) & (FW_TX_RING_BYTES - 1u));
+    copy_in(head, data, n);
+    commit();
+    return true;
+}
+
+bool write_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
+{
+    if (len > TSA_FRAME_MAX_PAYLOAD) {
+        return false;
     }
+    uint8_t head;
+    bool ok;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { ok = reserve_locked((uint8_t)(len + TSA_FRAME_OVERHEAD), 0, &head); }
+    if (!ok) {
+        return false;
+    }
+    put_frame(head, seq, type, payload, len);
+    commit();
+    return true;
+}
+
+bool write_unsolicited(uint8_t type, const uint8_t *payload, uint8_t len, uint16_t keep_free)
+{
+    if (len > TSA_FRAME_MAX_PAYLOAD) {
+        return false;
+    }
+    uint8_t head, seq = 0;
+    bool ok;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
-        tx_head = head;
-        UCSR0B |= _BV(UDRIE0);  // read-modify-write shared with the UDRE ISR
+        ok = reserve_locked((uint8_t)(len + TSA_FRAME_OVERHEAD), keep_free, &head);
+        if (ok) {
+            seq = unsolicited_seq++;  // BOOT (main loop) and telemetry (tick) share the counter
+        }
     }
+    if (!ok) {
+        return false;
+    }
+    put_frame(head, seq, type, payload, len);
+    commit();
     return true;
 }
 

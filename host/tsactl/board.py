@@ -24,8 +24,10 @@ from typing import Any
 import numpy as np
 
 from tsactl import protocol as p
+from tsactl import telemetry
 from tsactl._tsa_c import ffi, lib
 from tsactl.link import Ack, Boot, DeviceReset, Event, Link, LinkConfig, LinkError, LinkFault, LinkTimeout, Telemetry
+from tsactl.telemetry import DEFAULT_COUNTS_PER_REV, TELEMETRY_DTYPE, struct_dtype  # noqa: F401 (struct_dtype: re-exported)
 from tsactl.trajectory import Trajectory
 from tsactl.transport import TransportError, open_transport, pulse_reset
 
@@ -143,36 +145,23 @@ class StreamResult:
         return self.hold_tick - self.first_push_tick - self.underruns_total
 
 
-def struct_dtype(ctype: str) -> np.dtype:
-    """numpy dtype with the field names, types and offsets cffi reports for a C struct (so the
-    layout is the compiler's, as in tsactl.protocol; used to decode telemetry in bulk)."""
-    kinds = {"uint8_t": "u1", "int8_t": "i1", "uint16_t": "<u2", "int16_t": "<i2", "uint32_t": "<u4",
-             "int32_t": "<i4", "float": "<f4"}
-    t = p.ffi.typeof(ctype)
-    names, formats, offsets = [], [], []
-    for name, f in t.fields:
-        if f.type.kind == "array":
-            formats.append((kinds[f.type.item.cname], (f.type.length,)))
-        else:
-            formats.append(kinds[f.type.cname])
-        names.append(name)
-        offsets.append(f.offset)
-    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": p.ffi.sizeof(ctype)})
-
-
-TELEMETRY_DTYPE = struct_dtype("tsa_msg_telemetry_t")
 _TICK_OFFSET = TELEMETRY_DTYPE.fields["tick"][1]
 
 
 class TelemetryBuffer:
-    """Raw telemetry payloads, decoded in bulk on ``take``; detects device-side gaps by tick."""
+    """Raw telemetry payloads, decoded in bulk on ``take``; detects device-side gaps by tick.
+
+    ``counts_per_rev`` (one per channel) turns the frames' encoder counts into turns; the Board
+    keeps it equal to the device's channel blocks, and each frame is decoded with the value in
+    force when it arrived."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._rows: list[tuple] = []
+        self._rows: list[tuple[int, bytes, tuple[float, ...]]] = []
         self.last_tick: int | None = None
         self.decimation: int | None = None
         self.tick_gaps = 0  # frames the device skipped (TX full) or the link lost, by tick
+        self.counts_per_rev: tuple[float, ...] = DEFAULT_COUNTS_PER_REV
 
     def add(self, ev: Telemetry) -> None:
         raw: bytes = ev.payload
@@ -183,23 +172,28 @@ class TelemetryBuffer:
                 if step > self.decimation:
                     self.tick_gaps += step // self.decimation - 1
             self.last_tick = tick
-            self._rows.append((ev.seq, raw))
+            self._rows.append((ev.seq, raw, self.counts_per_rev))
 
-    def take(self, clear: bool = True) -> dict[str, np.ndarray]:
-        """tick, seq (n,) and setpoint_rev, measured_rev, effort_V, faults (n, 4)."""
+    def _take_rows(self, clear: bool) -> list[tuple[int, bytes, tuple[float, ...]]]:
         with self._lock:
             rows = self._rows
             if clear:
                 self._rows = []
             else:
                 rows = list(rows)
-        rec = np.frombuffer(b"".join(raw for _, raw in rows), dtype=TELEMETRY_DTYPE)
-        n = p.NUM_CHANNELS
-        return {"tick": rec["tick"].astype(np.int64), "seq": np.fromiter((s for s, _ in rows), np.int64, len(rows)),
-                "setpoint_rev": rec["setpoint_turns"].astype(float).reshape(-1, n),
-                "measured_rev": rec["measured_turns"].astype(float).reshape(-1, n),
-                "effort_V": rec["effort_mv"].astype(float).reshape(-1, n) / 1000.0,
-                "faults": rec["faults"].astype(np.int64).reshape(-1, n)}
+        return rows
+
+    @staticmethod
+    def _decode(rows: list[tuple[int, bytes, tuple[float, ...]]]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        rec = np.frombuffer(b"".join(raw for _, raw, _ in rows), dtype=TELEMETRY_DTYPE)
+        cpr = np.array([c for _, _, c in rows], dtype=float).reshape(-1, p.NUM_CHANNELS)
+        out = telemetry.decode(rec, cpr)
+        out["seq"] = np.fromiter((s for s, _, _ in rows), np.int64, len(rows))
+        return rec, out
+
+    def take(self, clear: bool = True) -> dict[str, np.ndarray]:
+        """tick, seq (n,) and setpoint_rev, measured_rev, effort_V, faults (n, 4)."""
+        return self._decode(self._take_rows(clear))[1]
 
     def __len__(self) -> int:
         return len(self._rows)
@@ -221,6 +215,17 @@ def safe_window(reply_cache: int) -> int:
     ones can run after it, each pushing a reply into the cache; j's cached reply survives only
     if 2W - 2 <= reply_cache - 1, so W = (reply_cache + 1) // 2 (4 for the firmware's 7)."""
     return max(1, (reply_cache + 1) // 2)
+
+
+def check_protocol_version(hello: Mapping[str, Any]) -> None:
+    """BoardError naming both versions unless the device speaks this host's protocol (HELLO)."""
+    device = hello.get("protocol_version")
+    host = int(p.lib.TSA_PROTOCOL_VERSION)
+    if device != host:
+        hint = ("update the firmware (tsactl firmware flash)" if device is None or int(device) < host
+                else "update tsactl on this host")
+        raise BoardError(f"the device speaks link protocol version {device}, this host speaks version {host} "
+                         f"(telemetry and message layouts differ); {hint}")
 
 
 def _modem_lines(url: str) -> bool:
@@ -282,14 +287,13 @@ class Board:
                                       "is the tsa firmware flashed (tsactl firmware flash) and the baud rate right?")
             link.clear_boot()
             board.hello = board._request("ping")  # also clears the device's reply cache: a fresh session
-            if board.hello.get("protocol_version") != p.lib.TSA_PROTOCOL_VERSION:
-                raise BoardError(f"device speaks protocol {board.hello.get('protocol_version')}, this host "
-                                 f"{p.lib.TSA_PROTOCOL_VERSION}; update the firmware (tsactl firmware flash)")
+            check_protocol_version(board.hello)
             link.note_boot_count(int(board.hello["boot_counter"]))
             cfg.window = min(cfg.window, int(board.hello["link_window"]), safe_window(int(board.hello["reply_cache"])))
             g = board.get_params("global")
             board.tick_period_s = g["tick_period_us"] * 1e-6
             board.tlm.decimation = int(g["telemetry_decimation"]) or None
+            board._refresh_counts_per_rev()
         except BaseException:
             link.close()
             raise
@@ -381,6 +385,18 @@ class Board:
         if block == "global":
             self.tick_period_s = float(p.unpack_params("global", data)["tick_period_us"]) * 1e-6
             self.tlm.decimation = int(p.unpack_params("global", data)["telemetry_decimation"]) or None
+        else:
+            self._set_counts_per_rev(channel, float(p.unpack_params("channel", data)["counts_per_rev"]))
+
+    def _set_counts_per_rev(self, channel: int, cpr: float) -> None:
+        values = list(self.tlm.counts_per_rev)
+        values[channel - 1] = cpr
+        self.tlm.counts_per_rev = tuple(values)
+
+    def _refresh_counts_per_rev(self) -> None:
+        """Telemetry reports encoder counts: read each channel's counts_per_rev to give turns."""
+        self.tlm.counts_per_rev = tuple(float(self.get_params("channel", ch)["counts_per_rev"])
+                                        for ch in range(1, p.NUM_CHANNELS + 1))
 
     def save_params(self, wait_s: float = 10.0) -> None:
         """Save to EEPROM and wait until the write finished (STATUS.eeprom_busy clears)."""
@@ -396,6 +412,7 @@ class Board:
         g = self.get_params("global")
         self.tick_period_s = g["tick_period_us"] * 1e-6
         self.tlm.decimation = int(g["telemetry_decimation"]) or None
+        self.tlm.counts_per_rev = DEFAULT_COUNTS_PER_REV
 
     def estop(self) -> None:
         self._request("estop")

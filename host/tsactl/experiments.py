@@ -52,8 +52,7 @@ TCS_CHANNEL_PARAMS: dict[str, float] = {"kp_v_per_rev": 8.0, "kff_v_per_rps": 1.
 #: of the firmware's default 8 ms, so a Python host on a shared machine streams them with margin
 SIM_TICK_PERIOD_US = 16000
 LOG_COLUMNS = ["time_s", "turns", "contraction_mm", "setpoint_turns", "effort_V"]
-_KNOWN_TLM = {"tick", "setpoint_turns", "measured_turns", "effort_mv", "faults", "frames_ok", "crc_errors",
-              "rx_overruns", "duplicates"}
+_KNOWN_TLM = {"tick", "setpoint_counts", "measured_counts", "effort_mv", "faults"}  # decoded by TelemetryBuffer
 _SENSOR_WORDS = ("contraction", "length", "position")
 AMPLITUDE_MODES = ("constant", "rising", "falling")
 #: setpoint spaces whose values the device turns into motor turns with an uploaded model
@@ -167,16 +166,7 @@ class FullTelemetryBuffer(TelemetryBuffer):
     or simulator), and all its columns come from one set of frames taken under the lock."""
 
     def take(self, clear: bool = True) -> dict[str, np.ndarray]:
-        with self._lock:
-            rows = self._rows
-            if clear:
-                self._rows = []
-            else:
-                rows = list(rows)
-        snapshot = TelemetryBuffer()  # the base decoding, of exactly these frames
-        snapshot._rows = rows
-        out = snapshot.take()
-        rec = np.frombuffer(b"".join(raw for _, raw in rows), dtype=TELEMETRY_DTYPE)
+        rec, out = self._decode(self._take_rows(clear))  # the base decoding, of exactly these frames
         for name in TELEMETRY_DTYPE.names or ():
             if name not in _KNOWN_TLM:
                 out[name] = decode_field(name, rec[name])

@@ -20,7 +20,7 @@ TSA_CHECK_SIZE(tsa_msg_stream_setpoints_t, 4 + 4 * TSA_STREAM_MAX_TICKS * TSA_NU
 TSA_CHECK_SIZE(tsa_msg_clear_faults_t, 1);
 TSA_CHECK_SIZE(tsa_msg_set_telemetry_t, 2);
 TSA_CHECK_SIZE(tsa_msg_zero_encoders_t, 1);
-TSA_CHECK_SIZE(tsa_msg_telemetry_t, 64);
+TSA_CHECK_SIZE(tsa_msg_telemetry_t, 56);
 TSA_CHECK_SIZE(tsa_msg_models_t, 40);
 TSA_CHECK_SIZE(tsa_msg_model_chunk_t, 4 + TSA_MODEL_CHUNK_MAX_BYTES);
 TSA_CHECK_SIZE(tsa_msg_model_commit_t, 4);
@@ -43,6 +43,8 @@ _Static_assert(sizeof(((tsa_msg_telemetry_t *)0)->faults) == TSA_NUM_CHANNELS, "
 _Static_assert(offsetof(tsa_msg_status_t, measured_turns) % 4 == 0, "status float alignment");
 _Static_assert(offsetof(tsa_msg_status_t, commands_executed) % 4 == 0, "status counter alignment");
 _Static_assert(offsetof(tsa_msg_telemetry_t, effort_mv) % 2 == 0, "telemetry alignment");
+_Static_assert(offsetof(tsa_msg_telemetry_t, setpoint_counts) % 4 == 0 &&
+                   offsetof(tsa_msg_telemetry_t, measured_counts) % 4 == 0, "telemetry alignment");
 _Static_assert(offsetof(tsa_msg_diag_t, encoder_errors) % 4 == 0, "diag alignment");
 _Static_assert(TSA_LINK_WINDOW >= 1 && TSA_LINK_WINDOW <= 8, "link window");
 _Static_assert(TSA_LINK_REPLY_CACHE >= 2 * TSA_LINK_WINDOW - 1, "reply cache: exactly-once needs 2 W - 1");

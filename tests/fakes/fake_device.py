@@ -24,6 +24,7 @@ from collections import deque
 from typing import Any
 
 from tsactl import protocol as p
+from tsactl import telemetry
 
 CAPACITY = 63
 QUERIES = frozenset({"get_status", "get_params", "get_diag", "get_models"})
@@ -37,6 +38,7 @@ class FakeDevice:
         self.boot_counter = boot_counter
         self.announce = announce
         self.silent = silent  # never answers (a board that does not run the firmware)
+        self.protocol_version = int(p.lib.TSA_PROTOCOL_VERSION)  # what HELLO announces
         self.executed: list[tuple[str, Any]] = []
         self.duplicates = 0
         self.stale_frames = 0
@@ -128,7 +130,7 @@ class FakeDevice:
         self._write(p.command_frame(seq, msg, **fields))
 
     def _hello(self) -> dict[str, Any]:
-        return dict(build_id=0xFA4E, protocol_version=p.lib.TSA_PROTOCOL_VERSION, boot_counter=self.boot_counter,
+        return dict(build_id=0xFA4E, protocol_version=self.protocol_version, boot_counter=self.boot_counter,
                     reset_cause=1, param_source=0, num_channels=4, max_payload=p.MAX_PAYLOAD,
                     stream_capacity=CAPACITY, link_window=p.LINK_WINDOW, reply_cache=p.LINK_REPLY_CACHE)
 
@@ -280,7 +282,10 @@ class FakeDevice:
                         self.underruns += 1
                 if self.decimation and self.tick % self.decimation == 0 and self._conn is not None and not self.silent:
                     send = True
-                    tlm = dict(tick=self.tick, setpoint_turns=self.hold_values, measured_turns=self.hold_values)
+                    # the firmware's layout: positions in encoder counts of each channel's block
+                    cpr = [float(ch["counts_per_rev"]) for ch in self.params_channel]
+                    counts = telemetry.counts_from_turns(self.hold_values, cpr)
+                    tlm = dict(tick=self.tick, setpoint_counts=counts, measured_counts=counts)
             if send:
                 self.telemetry_sent += 1
                 self._send_unsolicited("telemetry", tlm)

@@ -20,7 +20,9 @@
 extern "C" {
 #endif
 
-#define TSA_PROTOCOL_VERSION 3 /* 2: stream row index (first_row / next_row), reply cache 7; 3: STATUS commands_executed, stale_frames */
+#define TSA_PROTOCOL_VERSION 4 /* 2: stream row index (first_row / next_row), reply cache 7;
+                                * 3: STATUS commands_executed, stale_frames;
+                                * 4: telemetry in counts, 56 bytes, link counters only in STATUS */
 #define TSA_NUM_CHANNELS 4
 #define TSA_STREAM_MAX_TICKS 5   /* setpoint rows per STREAM_SETPOINTS frame */
 #define TSA_PARAM_MAX_BYTES 88   /* largest parameter block carried by SET_PARAMS / PARAMS */
@@ -227,18 +229,18 @@ typedef struct {
     uint16_t size;     /* staged bytes making up the model */
 } tsa_msg_model_commit_t;
 
+/* Telemetry, every `telemetry_decimation` ticks: what the tick computed, in its own integer
+ * units, so the device copies it without conversion (1 kHz telemetry is CPU-bound on the AVR).
+ * Positions in encoder counts: turns = counts / counts_per_rev of the channel's block (the host
+ * converts; tsactl.telemetry). Link counters are in STATUS (32-bit). */
 typedef struct {
     uint32_t tick;
-    float setpoint_turns[4];
-    float measured_turns[4];
-    int16_t effort_mv[4];      /* applied effort, signed millivolts */
+    int32_t setpoint_counts[4];  /* the tick's setpoint after clamping, encoder counts */
+    int32_t measured_counts[4];  /* encoder position, counts (32-bit: 25 rev x 2,500 > 2^16) */
+    int16_t effort_mv[4];        /* applied effort, signed millivolts */
     uint8_t faults[4];
-    uint16_t frames_ok;        /* low 16 bits of the link counters */
-    uint16_t crc_errors;
-    uint16_t rx_overruns;
-    uint16_t duplicates;
-    /* Sampled in the telemetry tick, compact (8 bytes: the host link's throughput in the fast
-     * simulator is the limit); full precision and more in MODELS (GET_MODELS). */
+    /* Sampled in the telemetry tick, compact (hundredths in 16 bits); full precision and more
+     * in MODELS (GET_MODELS). */
     int16_t sensor_adc0_centi;   /* ADC0 through its transfer function, 0.01 output units (deg) */
     uint16_t length_centi_mm;    /* SPS-L225-HALS through the ADS1115, 0.01 mm */
     int16_t hyst_desired_centi;  /* hysteretic channel: desired output, 0.01 units */
