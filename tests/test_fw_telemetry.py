@@ -34,6 +34,7 @@ def test_telemetry_counts_are_the_encoder_truth_and_match_status() -> None:
         for ch, turns in TARGETS.items():
             board.move_to(ch, turns, rev_s=6.0)  # below 25,000 edges/s at 4,096 cpr: no lost counts
         held_from = link.status()["tick"]
+        dropped0 = link.call("get_diag")["telemetry_dropped"]  # since boot: the set-up's replies come first
         link.wait_sim(0.05)
         status = link.status()
         truth = board.truth()
@@ -54,7 +55,7 @@ def test_telemetry_counts_are_the_encoder_truth_and_match_status() -> None:
     # 1 kHz, telemetry every tick: one frame per tick, nothing skipped
     ticks = np.array([t["tick"] for t in frames])
     assert np.all(np.diff(ticks) == 1), "telemetry skipped ticks"
-    assert diag["telemetry_dropped"] == 0
+    assert diag["telemetry_dropped"] == dropped0
 
 
 def test_host_bulk_decoding_matches_single_frames() -> None:

@@ -239,9 +239,11 @@ uint32_t telemetry_dropped;
 
 int16_t centi(float v);
 
-void send_telemetry()
+// The telemetry frame of this tick, in the wire layout (the tick's own integers; effort in mV by
+// an integer multiply; sensor fields converted only when their reading changed).
+__attribute__((noinline)) void build_telemetry(tsa_msg_telemetry_t *out)  // out of the ISR: fewer spills
 {
-    tsa_msg_telemetry_t t;
+    tsa_msg_telemetry_t &t = *out;
     t.tick = ticks;
     const ChannelState *s = state;
     const control::ChannelGains *g = gains;
@@ -279,17 +281,14 @@ void send_telemetry()
     models::telemetry_sample(&model);
     t.hyst_desired_centi = centi(model.hyst_desired);
     t.hyst_predicted_centi = centi(model.hyst_predicted);
-    // Never the room a command reply needs: on a saturated line replies still go out and
-    // telemetry frames are dropped (counted, DIAG.telemetry_dropped).
-    if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&t, sizeof(t), TSA_FRAME_MAX_BYTES)) {
-        telemetry_dropped++;
-    }
 }
 
 // Telemetry's compact form: hundredths, saturated to the int16 range, NaN -> TSA_TELEMETRY_NONE.
 int16_t centi(float v)
 {
-    if (isnan(v)) {
+    uint32_t bits;
+    memcpy(&bits, &v, sizeof(bits));
+    if ((bits & 0x7FFFFFFFUL) > 0x7F800000UL) {  // NaN (isnan is a library call here)
         return (int16_t)TSA_TELEMETRY_NONE;
     }
     v *= 100.0f;
@@ -375,7 +374,14 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
 
     if (telemetry_decimation != 0 && --telemetry_countdown == 0) {
         telemetry_countdown = telemetry_decimation;
-        send_telemetry();
+        tsa_msg_telemetry_t frame;
+        build_telemetry(&frame);
+        // Never the room a command reply needs: on a saturated line replies still go out and
+        // telemetry frames are dropped (counted, DIAG.telemetry_dropped).
+        if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, sizeof(frame),
+                                     TSA_FRAME_MAX_BYTES)) {
+            telemetry_dropped++;
+        }
     }
 
     // TCNT1 restarted at the compare match: it counts the time since the tick was due.

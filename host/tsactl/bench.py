@@ -13,7 +13,7 @@ import json
 import sys
 from pathlib import Path
 
-BENCH_MODULES: list[str] = ["tsactl.bench_preisach", "tsactl.models_bench", "tsactl.bench_sim", "tsactl.bench_tcs", "tsactl.bench_firmware", "tsactl.bench_link"]
+BENCH_MODULES: list[str] = ["tsactl.bench_preisach", "tsactl.models_bench", "tsactl.bench_sim", "tsactl.bench_tcs", "tsactl.bench_firmware", "tsactl.bench_link", "tsactl.bench_link_profile"]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -75,6 +75,7 @@ def _phase(pipeline: int) -> list[dict]:
                         {"name": f"{tag}.commands_acknowledged", "value": board.link.stats.acks, "unit": "commands"}]
             sim_s, wall_s = sim.sim_time_s() - sim0, time.monotonic() - wall0
             diag = board.diag()
+            status = board.status()
             cycles = sim_s * F_CPU_HZ
             stats = board.link.stats
             line_bytes_per_s = BAUD / 10  # 8N1
@@ -82,6 +83,9 @@ def _phase(pipeline: int) -> list[dict]:
             down = (stats.bytes_in - bytes_in0) / sim_s / line_bytes_per_s
             tlm = board.telemetry()
             tick_gaps = board.tlm.tick_gaps
+    in_window = (tlm["tick"] > result.first_push_tick) & (tlm["tick"] <= result.hold_tick) \
+        if result.first_push_tick is not None and result.hold_tick is not None else np.zeros(tlm["tick"].size, bool)
+    window_ticks = (result.hold_tick - result.first_push_tick) if in_window.any() else 0
     return [
         {"name": f"{tag}.completed", "value": 1, "unit": "bool"},
         {"name": f"{tag}.setpoints_per_sim_s (4-channel rows)", "value": result.rows_sent / sim_s, "unit": "rows/s"},
@@ -89,6 +93,11 @@ def _phase(pipeline: int) -> list[dict]:
         {"name": f"{tag}.rows_played_minus_sent", "value": (result.rows_played or 0) - result.rows_sent, "unit": "rows"},
         {"name": f"{tag}.reordered_commands", "value": result.reordered, "unit": "commands"},
         {"name": f"{tag}.telemetry_per_sim_s", "value": tlm["tick"].size / sim_s, "unit": "frames/s"},
+        {"name": f"{tag}.telemetry_frames_per_device_tick (stream window)",
+         "value": int(in_window.sum()) / window_ticks if window_ticks else 0.0, "unit": "frames/tick"},
+        {"name": f"{tag}.device_ticks_per_sim_s", "value": diag["tick_count"] / sim_s, "unit": "ticks/s"},
+        {"name": f"{tag}.device_tick_overruns", "value": diag["tick_overruns"], "unit": "ticks lost"},
+        {"name": f"{tag}.device_rx_overruns_total", "value": status["rx_overruns"], "unit": "bytes"},
         {"name": f"{tag}.telemetry_lost_seq_gaps", "value": stats.telemetry_lost, "unit": "frames"},
         {"name": f"{tag}.telemetry_skipped_tick_gaps", "value": tick_gaps, "unit": "frames"},
         {"name": f"{tag}.device_telemetry_dropped", "value": int(diag["telemetry_dropped"]) - dropped0, "unit": "frames"},

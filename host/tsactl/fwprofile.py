@@ -42,7 +42,7 @@ CATEGORIES: list[tuple[str, str]] = [
     ("other commands (handle_frame, replies)", r"handle_frame|reply|\back\b|\bnak\b|cmd_|take_effect|lease_renew"),
     ("service_link (rx ring, decoder feed loop)", r"service_link|uart::rx_|uart::read|uart::available"),
     ("idle() (sleep bookkeeping)", r"\bidle\b|note_sleep|now_cycles|tick_ran_while|set_sleeping"),
-    ("tick: telemetry frame (send_telemetry, fill_telemetry)", r"send_telemetry|fill_telemetry"),
+    ("tick: telemetry frame (build_telemetry)", r"build_telemetry|send_telemetry|fill_telemetry"),
     ("tick ISR (control, sensors, models)", r"^__vector_17$"),
     ("main loop other", r"^main$"),
 ]
