@@ -6,12 +6,8 @@ skipped (DIAG telemetry_dropped) and the share of its CPU cycles spent asleep an
 
 from __future__ import annotations
 
-import array
-import fcntl
 import sys
-import termios
 import time
-from typing import Any
 
 import numpy as np
 
@@ -27,36 +23,12 @@ BAUD = 1_000_000
 F_CPU_HZ = 16e6
 
 
-class SocketByteCount:
-    """A pyserial ``socket://`` port whose ``in_waiting`` is the number of bytes received (FIONREAD).
-
-    pyserial's socket handler reports 0 or 1 (a select), so the link's reader (read(1), then
-    read(in_waiting)) took 2 bytes per pass: at 1 kHz telemetry (~64 kB/s) ~32,000 passes a
-    second, more than the host keeps up with on a loaded machine; it fell behind by seconds and
-    commands timed out. Real serial ports report the count already."""
-
-    def __init__(self, inner: Any) -> None:
-        self.__dict__["inner"] = inner
-
-    @property
-    def in_waiting(self) -> int:
-        count = array.array("i", [0])
-        fcntl.ioctl(self.inner._socket.fileno(), termios.FIONREAD, count)
-        return max(count[0], 1 if self.inner.in_waiting else 0)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.inner, name)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        setattr(self.inner, name, value)  # timeout, ...
-
-
 def _phase(pipeline: int) -> list[dict]:
     tag = "link.stream" if pipeline == 1 else f"link.stream_pipeline{pipeline}"
     # Real time: the board runs at its own pace whatever the host does, as the hardware would
     # (unthrottled, the simulator runs 2-8x faster and the host would need that much more).
     with SimulatedBoard(realtime=True) as sim:
-        with Board.connect(sim.url, reset=False, wrap=SocketByteCount) as board:
+        with Board.connect(sim.url, reset=False) as board:
             board.set_params("global", {"tick_period_us": TICK_US, "telemetry_decimation": 1})
             board.clear_faults()
             n = int(SIM_SECONDS * 1e6 / TICK_US)

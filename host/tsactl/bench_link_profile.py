@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 from tsactl import fwprofile
-from tsactl.bench_link import SocketByteCount
 from tsactl.board import Board
 from tsactl.link import LinkError
 from tsactl.sim import SimulatedBoard, project_root
@@ -42,7 +41,7 @@ def _measure(profile_path: Path) -> tuple[Path, float, float, int]:
     finally:
         del os.environ["TSA_PCPROF_OUT"]
     with sim:
-        with Board.connect(sim.url, reset=False, wrap=SocketByteCount) as board:
+        with Board.connect(sim.url, reset=False) as board:
             board.set_params("global", {"tick_period_us": TICK_US, "telemetry_decimation": 1})
             board.clear_faults()
             n = int(SIM_SECONDS * 1e6 / TICK_US)

@@ -121,6 +121,40 @@ class WireCodec:
         return LinkFault("unknown_type", f"frame type 0x{f.type:02x}")
 
 
+class SocketByteCount:
+    """A pyserial ``socket://`` port whose ``in_waiting`` is the number of bytes received (FIONREAD).
+
+    pyserial's socket handler reports 0 or 1 (a select), so the link's reader (read(1), then
+    read(in_waiting)) took 2 bytes per pass: at 1 kHz telemetry (~64 kB/s) ~32,000 passes a
+    second, more than the host keeps up with on a loaded machine; it fell behind by seconds and
+    commands timed out. Real serial ports report the count already; Board.connect wraps every
+    socket:// port (the simulated board, tsactl sim) in this."""
+
+    def __init__(self, inner: Any) -> None:
+        self.__dict__["inner"] = inner
+
+    @property
+    def in_waiting(self) -> int:
+        try:  # POSIX (FIONREAD); elsewhere pyserial's 0/1 stays
+            import array
+            import fcntl
+            import termios
+
+            count = array.array("i", [0])
+            fcntl.ioctl(self.inner._socket.fileno(), termios.FIONREAD, count)
+            if count[0] > 0:
+                return count[0]
+        except (ImportError, AttributeError, OSError):
+            pass
+        return int(self.inner.in_waiting)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        setattr(self.inner, name, value)  # timeout, ...
+
+
 @dataclass
 class StreamResult:
     rows_sent: int
@@ -267,6 +301,8 @@ class Board:
         """
         do_reset = _modem_lines(url) if reset is None else reset
         transport = open_transport(url, baudrate, reset=do_reset)
+        if url.startswith("socket://"):
+            transport = SocketByteCount(transport)
         if do_reset and _modem_lines(url):
             pulse_reset(transport)
         if wrap is not None:
