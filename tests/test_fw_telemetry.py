@@ -1,4 +1,4 @@
-"""Telemetry (protocol 3: int32 encoder counts, effort in mV) in the simulated board against the
+"""Telemetry (protocol 4: int32 encoder counts, effort in mV) in the simulated board against the
 plant's ground truth and STATUS: the shafts are forced to positions beyond 16 bits of counts
 (27.3 rev x 2,500), backwards, and, on a channel with another counts_per_rev, to a fraction of a
 turn; the last frame's measured counts are the true encoder counts (the simulator's count), the

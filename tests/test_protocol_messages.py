@@ -33,7 +33,7 @@ def test_every_payload_struct_has_a_message_id_and_fits_a_frame() -> None:
 
 
 def test_telemetry_layout_matches_documented_struct_format() -> None:
-    # docs/protocol.md (protocol 3): u32 tick, i32 setpoint_counts[4], i32 measured_counts[4],
+    # docs/protocol.md (protocol 4): u32 tick, i32 setpoint_counts[4], i32 measured_counts[4],
     # i16 effort_mv[4], u8 faults[4], then the compact sensor/model fields: i16, u16, 2 x i16.
     # Counts beyond 16 bits (25 rev x 2,500 counts) and negative ones must survive.
     values = dict(
