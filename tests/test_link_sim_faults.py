@@ -193,3 +193,37 @@ def test_a_copy_within_the_reply_cache_is_answered_again_and_a_query_copy_runs_a
     assert st0["setpoint_turns"][0] == pytest.approx(2.5, abs=1e-3)
     assert st1["commands_executed"] == st0["commands_executed"] + 10  # the copy ran, but is not counted
     assert st1["duplicates"] == st0["duplicates"] + 1 and st1["stale_frames"] == st0["stale_frames"]
+
+
+@pytest.mark.parametrize("cut", ["payload_byte", "len_byte"])
+def test_a_frame_cut_short_then_its_resend_is_answered_without_another_send(cut):
+    # A dropped payload byte: the re-send's first byte completes the cut frame (CRC error) and the
+    # decoder's rescan finds the re-send among the bytes it holds. A dropped LEN byte with SEQ 90:
+    # SEQ is read as LEN 90, more than the re-send brings; the receive timeout (20 ms, 2-3 ticks,
+    # counted from the last byte fed) drops the cut frame and the rescan finds the re-send. Either
+    # way one re-send is answered: the link never waits for a third copy.
+    with SimulatedBoard(elf=ELF, truth=False, speed=1.0) as sim:
+        link = FwLink(sim, keep_telemetry=False)
+        link.call("ping")
+        link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 0})
+        tick_period_us = link.get_params("global")["tick_period_us"]
+        frame = _setpoint_frame(90, 1.25)
+        cut_at = 10 if cut == "payload_byte" else 2
+        tick0 = link.status()["tick"]
+        link.send_raw(frame[:cut_at] + frame[cut_at + 1 :] + frame)
+        t_end = sim.sim_time_s() + 0.2
+        acks = []
+        while not acks and sim.sim_time_s() < t_end:
+            link.pump()
+            acks = [r.fields() for r in link.replies if r.seq == 90 and r.name == "ack"]
+        link.wait_sim(0.05)
+        st = link.status()
+        link.close()
+    assert len(acks) == 1
+    rx_timeout_ticks = max(2, 20_000 // tick_period_us) + 1  # the firmware's: more than 20 ms of ticks
+    # answered at once (payload byte) or once the receive timeout ran out (LEN byte), plus the
+    # host's own latency between the STATUS and the send at real-time speed
+    assert acks[0]["tick"] - tick0 <= (1 if cut == "payload_byte" else rx_timeout_ticks) + 2
+    # GET_PARAMS, SET_PARAMS, GET_PARAMS, STATUS, the setpoint once, the last STATUS
+    assert st["commands_executed"] == 6
+    assert st["crc_errors"] + st["truncated"] + st["length_errors"] == 1  # the cut frame, counted once

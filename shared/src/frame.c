@@ -56,6 +56,17 @@ static void drop_front(tsa_frame_decoder_t *dec, uint8_t count)
     dec->scan = 0;
 }
 
+/* buf[0] starts no frame: drop it and every byte up to the next SYNC0 (all counted as skipped). */
+static void skip_to_sync(tsa_frame_decoder_t *dec)
+{
+    uint8_t k = 1;
+    while (k < dec->n && dec->buf[k] != TSA_FRAME_SYNC0) {
+        ++k;
+    }
+    dec->stats.bytes_skipped += k;
+    drop_front(dec, k);
+}
+
 /* The frame starting at buf[0] failed: restart at the next SYNC0 after it (or drop everything). */
 static void resync(tsa_frame_decoder_t *dec)
 {
@@ -76,16 +87,16 @@ tsa_status_t tsa_frame_decoder_poll(tsa_frame_decoder_t *dec, tsa_frame_t *out, 
     while (dec->scan < dec->n) {
         uint8_t i = dec->scan;
         uint8_t b = dec->buf[i];
+        /* Hunting: everything up to the next SYNC0 goes in one move (dropped a byte at a time,
+         * the bytes held after a CRC error cost a memmove of the rest per byte: quadratic). */
         if (i == 0) {
             if (b != TSA_FRAME_SYNC0) {
-                dec->stats.bytes_skipped++;
-                drop_front(dec, 1);
+                skip_to_sync(dec);
                 continue;
             }
         } else if (i == 1) {
             if (b != TSA_FRAME_SYNC1) {
-                dec->stats.bytes_skipped++; /* the lone SYNC0 */
-                drop_front(dec, 1);
+                skip_to_sync(dec); /* the lone SYNC0 too */
                 continue;
             }
         } else if (i == 2) {
