@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from fakes.fake_device import FakeDevice
 from fwutil import FwLink
 from tsactl import protocol as p
 from tsactl.board import Board, safe_window
@@ -227,3 +228,51 @@ def test_a_frame_cut_short_then_its_resend_is_answered_without_another_send(cut)
     # GET_PARAMS, SET_PARAMS, GET_PARAMS, STATUS, the setpoint once, the last STATUS
     assert st["commands_executed"] == 6
     assert st["crc_errors"] + st["truncated"] + st["length_errors"] == 1  # the cut frame, counted once
+
+
+def _duplicate_rule_script() -> list[bytes]:
+    """Frames exercising every branch of the duplicate rule: a new command, a re-send answered from
+    the cache, a copy whose reply is gone (stale), a query copy (run again), PING clearing both."""
+    frames = [p.encode_frame(1, "ping", b""), _setpoint_frame(10, 1.0), _setpoint_frame(10, 1.0)]
+    frames += [_setpoint_frame(seq, 2.0) for seq in range(11, 19)]
+    status = p.encode_frame(19, "get_status", b"")
+    frames += [status, _setpoint_frame(10, 1.0), status, _setpoint_frame(20, 3.0)]
+    frames += [p.encode_frame(21, "ping", b""), _setpoint_frame(10, 1.0), p.encode_frame(22, "get_status", b"")]
+    return frames
+
+
+def _answers(data: bytes) -> tuple[list[tuple[int, str]], dict]:
+    frames = p.FrameDecoder().feed(data)
+    replies = [(f.seq, f.name) for f in frames if f.name not in ("telemetry", "boot")]
+    return replies, frames[-1].fields()
+
+
+def test_the_fake_device_applies_the_firmware_duplicate_rule():
+    script = _duplicate_rule_script()
+    with SimulatedBoard(elf=ELF, truth=False) as sim:
+        link = FwLink(sim, keep_telemetry=False)
+        link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 0})
+        link.replies.clear()
+        raw = bytearray()
+        for f in script:
+            link.send_raw(f)
+            link.wait_sim(0.01)  # one at a time, as the fake handles them
+            link.pump()
+        t_end = sim.sim_time_s() + 0.5
+        while sim.sim_time_s() < t_end and not any(r.seq == 22 for r in link.replies):
+            link.pump()
+        for r in link.replies:
+            raw += p.encode_frame(r.seq, r.type, r.payload)
+        link.close()
+    out = bytearray()
+    fake = FakeDevice(decimation=0, serve=False, on_output=out.extend)
+    for f in script:
+        fake.receive(f)
+    fw_replies, fw_status = _answers(bytes(raw))
+    fake_replies, fake_status = _answers(bytes(out))
+    assert fw_replies == fake_replies
+    # the two stale copies of seq 10 are not answered; the last one after a PING runs (a new session)
+    assert [n for s, n in fw_replies if s == 10] == ["ack", "ack", "ack"]
+    for key in ("commands_executed", "stale_frames"):
+        assert fw_status[key] - 2 * (key == "commands_executed") == fake_status[key], key  # fw: + GET/SET_PARAMS
+    assert fake_status["stale_frames"] == 1 and fake_status["commands_executed"] == 13
