@@ -17,9 +17,11 @@ def test_socket_port_reports_the_bytes_waiting() -> None:
     srv.bind(("127.0.0.1", 0))
     srv.listen(1)
     payload = bytes(range(256)) * 4
+    opened = threading.Event()
 
     def serve() -> None:
         conn, _ = srv.accept()
+        opened.wait(5.0)  # pyserial's open() discards what already arrived (reset_input_buffer)
         conn.sendall(payload)
         time.sleep(0.5)
         conn.close()
@@ -27,6 +29,7 @@ def test_socket_port_reports_the_bytes_waiting() -> None:
     t = threading.Thread(target=serve, daemon=True)
     t.start()
     port = SocketByteCount(serial.serial_for_url(f"socket://127.0.0.1:{srv.getsockname()[1]}", timeout=0.05))
+    opened.set()
     try:
         deadline = time.monotonic() + 5.0
         while port.in_waiting < len(payload) and time.monotonic() < deadline:
