@@ -11,6 +11,7 @@
 
 #include "tsa/messages.h"
 #include "tsa/params.h"
+#include "tsa/status.h"
 
 namespace control {
 
@@ -29,6 +30,7 @@ struct ChannelGains {        // derived from tsa_params_channel_t by apply_chann
     float inv_cpr;            // for reporting: turns per count
     float cpr;
     float limit_min, limit_max;  // turns, for clamping incoming setpoints
+    int32_t limit_min_key, limit_max_key;  // the same as integers ordered like the floats (stream_push)
     int32_t mv_per_duty_q16;  // for reporting the effort: millivolts per PWM count, Q16
 };
 
@@ -45,8 +47,16 @@ void set_model_desired(uint8_t mask, const float value[TSA_NUM_CHANNELS]);
 // counts, clamped to the soft limits), or a desired value in a model space (stored as is and
 // served by that model in the tick; a channel no longer in that space skips it, flag MODEL).
 enum : uint8_t { STREAM_COLUMN_COUNTS = 0, STREAM_COLUMN_HYSTERETIC = 1, STREAM_COLUMN_TCS = 2 };
-// Append rows to the stream ring for channels in mask; false if not enough free rows.
-bool stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds);
+// Checks a value of a column in slow_mask: a model-space value (kept as is), or a value in a TSA
+// space converted to turns in *out.
+typedef tsa_status_t (*StreamValueFn)(uint8_t c, float value, float *out);
+// Append rows to the stream ring (one pass, in row order). Columns in mask: turns (NaN/Inf
+// rejected, clamped to the soft limits, converted to counts), or, for channels in slow_mask,
+// checked (and for a counts column converted to turns) by `slow` first. The first bad value: its
+// status, *bad_channel = its channel, nothing appended; all good but more rows than free slots:
+// TSA_ERR_SIZE, nothing appended.
+tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds,
+                         uint8_t slow_mask, StreamValueFn slow, uint8_t *bad_channel);
 uint16_t stream_free();
 // For the reply of the command being handled: the tick and free ring rows at which its setpoint
 // change (set_hold, set_model_desired, stream_push) took effect, or now if it changed none.

@@ -457,6 +457,8 @@ void apply_channel(uint8_t c, const tsa_params_channel_t &p, const tsa_params_gl
     k.cpr = cpr;
     k.limit_min = p.limit_min_rev;
     k.limit_max = p.limit_max_rev;
+    k.limit_min_key = float_key(p.limit_min_rev);
+    k.limit_max_key = float_key(p.limit_max_rev);
     k.mv_per_duty_q16 = lrintf(g.supply_voltage_v * 1000.0f / (float)(PWM_TOP + 1u) * 65536.0f);
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
@@ -542,40 +544,67 @@ void take_effect(uint32_t *tick, uint16_t *free_rows)
     }
 }
 
-bool stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds)
+tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds,
+                         uint8_t slow_mask, StreamValueFn slow, uint8_t *bad_channel)
 {
-    if (rows > stream_free()) {
-        return false;
-    }
+    // One pass in row order, straight into the ring slots (free until published: the tick does
+    // not read them); rows that would not fit are still checked (into a scratch row), so a bad
+    // value is reported before "no room", and nothing is appended either way. Few locals, one
+    // pointer per array: on the AVR a stack frame over 64 bytes costs a pointer adjustment per
+    // access.
+    bool room = rows <= stream_free();
     uint8_t head = stream_head;
     uint8_t clamped = 0;
-    // Soft-limit checks on the floats' order-preserving integer keys: 20 values a frame, and a
-    // float comparison is a ~50-cycle library call on the AVR (the values are finite: to_turns).
-    int32_t key_min[TSA_NUM_CHANNELS], key_max[TSA_NUM_CHANNELS];
-    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-        key_min[c] = float_key(gains[c].limit_min);
-        key_max[c] = float_key(gains[c].limit_max);
-    }
+    int32_t scratch[TSA_NUM_CHANNELS];
+    const float *src = values[0];
     for (uint8_t r = 0; r < rows; ++r) {
-        stream_kinds[head] = kinds;
-        for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-            if ((kinds >> (2u * c)) & 3u) {
-                memcpy(&stream_rows[head][c], &values[r][c], sizeof(float));  // desired value, converted in the tick
+        int32_t *dst = room ? stream_rows[head] : scratch;
+        const ChannelGains *g = gains;
+        uint8_t column_kinds = kinds;
+        for (uint8_t bit = 1; bit < (1u << TSA_NUM_CHANNELS);
+             bit = (uint8_t)(bit << 1), ++g, ++src, ++dst, column_kinds = (uint8_t)(column_kinds >> 2)) {
+            if (!(mask & bit)) {  // a column not in the mask holds 0 turns, within the soft limits
+                *dst = g->limit_max_key < 0 ? g->limit_max_counts : (g->limit_min_key > 0 ? g->limit_min_counts : 0);
                 continue;
             }
-            const ChannelGains &g = gains[c];
-            float t = values[r][c];
-            int32_t key = float_key(t);
-            if (key > key_max[c]) {
-                t = g.limit_max;
-                clamped |= (uint8_t)(1u << c);
-            } else if (key < key_min[c]) {
-                t = g.limit_min;
-                clamped |= (uint8_t)(1u << c);
+            float t = *src;
+            if (slow_mask & bit) {
+                float turns = t;
+                tsa_status_t st = slow((uint8_t)(g - gains), t, &turns);
+                if (st != TSA_OK) {
+                    *bad_channel = (uint8_t)(g - gains);
+                    return st;
+                }
+                if (column_kinds & 3u) {
+                    memcpy(dst, &t, sizeof(float));  // desired value in a model space, converted in the tick
+                    continue;
+                }
+                t = turns;
             }
-            stream_rows[head][c] = lrintf(t * g.cpr);  // the ring slot is free: the tick does not read it
+            uint32_t bits;
+            memcpy(&bits, &t, sizeof(bits));
+            if ((bits & 0x7F800000UL) == 0x7F800000UL) {  // NaN or infinity
+                *bad_channel = (uint8_t)(g - gains);
+                return TSA_ERR_NAN;
+            }
+            int32_t key = (int32_t)bits < 0 ? (int32_t)((bits ^ 0x7FFFFFFFUL) + 1u) : (int32_t)bits;  // float_key
+            if (key > g->limit_max_key) {
+                *dst = g->limit_max_counts;  // == lrintf(limit_max * cpr) (apply_channel)
+                clamped |= bit;
+            } else if (key < g->limit_min_key) {
+                *dst = g->limit_min_counts;
+                clamped |= bit;
+            } else {
+                *dst = lrintf(t * g->cpr);
+            }
+        }
+        if (room) {
+            stream_kinds[head] = kinds;
         }
         head = (uint8_t)((head + 1u) & (FW_STREAM_ROWS - 1u));
+    }
+    if (!room) {
+        return TSA_ERR_SIZE;
     }
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
@@ -590,7 +619,7 @@ bool stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNE
             }
         }
     }
-    return true;
+    return TSA_OK;
 }
 
 void clear_faults(uint8_t mask)

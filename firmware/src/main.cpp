@@ -106,7 +106,6 @@ union {
     tsa_msg_diag_t diag;
     tsa_msg_models_t models;
 } out;
-float turns_rows[TSA_STREAM_MAX_TICKS][TSA_NUM_CHANNELS];
 
 // TX room telemetry needs: its frame plus a full reply kept free for commands.
 const uint16_t TELEMETRY_TX_ROOM = sizeof(tsa_msg_telemetry_t) + TSA_FRAME_OVERHEAD + TSA_FRAME_MAX_BYTES;
@@ -288,6 +287,16 @@ void cmd_set_setpoint()
     ack();
 }
 
+// stream_push's check of a column not in the turns space (control::StreamValueFn).
+tsa_status_t stream_value(uint8_t c, float value, float *out)
+{
+    uint8_t space = params_channel[c].setpoint_space;
+    if (space == TSA_SPACE_HYSTERETIC || space == TSA_SPACE_TCS_CONTRACTION) {
+        return models::stream_check(c, space, value);  // *out keeps the value
+    }
+    return to_turns(c, value, out);
+}
+
 void cmd_stream()
 {
     const tsa_msg_stream_setpoints_t &m = cmd.stream;
@@ -308,9 +317,11 @@ void cmd_stream()
         return;
     }
     // Model-space columns keep the desired value (checked against the model now, converted by it
-    // in the tick); the others are turned into turns here. Any bad value: NAK naming the channel,
+    // in the tick); TSA-space columns are turned into turns by to_turns; turns columns are
+    // checked and converted by stream_push itself. Any bad value: NAK naming the channel,
     // nothing appended.
     uint8_t kinds = 0;
+    uint8_t slow_mask = 0;
     for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
         uint8_t space = params_channel[c].setpoint_space;
         if (m.mask & (1u << c)) {
@@ -319,28 +330,15 @@ void cmd_stream()
             } else if (space == TSA_SPACE_TCS_CONTRACTION) {
                 kinds |= (uint8_t)(control::STREAM_COLUMN_TCS << (2u * c));
             }
-        }
-    }
-    for (uint8_t r = 0; r < m.rows; ++r) {
-        for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-            turns_rows[r][c] = 0.0f;
-            if (m.mask & (1u << c)) {
-                tsa_status_t st;
-                if ((kinds >> (2u * c)) & 3u) {
-                    st = models::stream_check(c, params_channel[c].setpoint_space, m.value[r][c]);
-                    turns_rows[r][c] = m.value[r][c];
-                } else {
-                    st = to_turns(c, m.value[r][c], &turns_rows[r][c]);
-                }
-                if (st != TSA_OK) {
-                    nak((uint8_t)st, c);
-                    return;
-                }
+            if (space != TSA_SPACE_TURNS) {
+                slow_mask |= (uint8_t)(1u << c);
             }
         }
     }
-    if (!control::stream_push(m.mask, m.rows, turns_rows, kinds)) {
-        nak(TSA_ERR_SIZE);  // more rows than free slots: nothing appended
+    uint8_t bad_channel = TSA_NO_FIELD;
+    tsa_status_t st = control::stream_push(m.mask, m.rows, m.value, kinds, slow_mask, stream_value, &bad_channel);
+    if (st != TSA_OK) {
+        nak((uint8_t)st, bad_channel);  // TSA_ERR_SIZE (more rows than free slots): no channel named
         return;
     }
     stream_next_row = (uint16_t)(stream_next_row + m.rows);
