@@ -25,9 +25,9 @@ from tsactl.transport import FaultRates, FaultyTransport
 ELF = Path(__file__).resolve().parent.parent / "build" / "firmware" / "tsa_firmware.elf"
 # The figures: 1 % of bytes each dropped, corrupted, duplicated and delayed, both ways. A
 # 27-byte SET_SETPOINT and its 19-byte ACK both arrive intact in only 1/4 of round trips, so a
-# command takes about 4 sends. Default count: what fits about a minute (docs/cli.md, "Known limits");
-# TSACTL_SIM_FAULT_COMMANDS=10000 for the count.
-COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "3000"))
+# command takes about 4 sends. Default count: the 10,000 (about 4 minutes: docs/cli.md,
+# "Known limits"); TSACTL_SIM_FAULT_COMMANDS=3000 for a quicker run.
+COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "10000"))
 SIM_RATE = float(os.environ.get("TSACTL_SIM_FAULT_RATE", "0.01"))
 # Every 100th command appends a stream row (a 91-byte frame: at 1 % each it arrives intact 1 time in
 # 16, so it holds the window for ~30 sends); the previous one (100 back) is acknowledged by then.
