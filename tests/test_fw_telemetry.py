@@ -79,3 +79,29 @@ def test_host_bulk_decoding_matches_single_frames() -> None:
     assert np.array_equal(out["setpoint_rev"], np.array([s["setpoint_turns"] for s in singles]))
     assert np.array_equal(out["measured_rev"], np.array([s["measured_turns"] for s in singles]))
     assert np.array_equal(out["effort_V"], np.array([s["effort_mv"] for s in singles]) / 1000.0)
+
+
+@pytest.mark.parametrize("tick_us", [1000, 16000])
+def test_no_telemetry_frame_is_dropped_behind_a_queued_reply(tick_us: int) -> None:
+    """STATUS (a 99-byte frame) polled back to back while telemetry goes out every tick: a reply
+    waiting in the TX ring must not cost a telemetry frame. (When the tick kept a whole reply's
+    room free at all times, a frame was dropped whenever it coincided with a queued STATUS reply:
+    about one poll in 16 at a 16 ms tick.)"""
+    require_sim()
+    with SimulatedBoard(elf=FW_ELF) as board:
+        link = FwLink(board)
+        link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 1, "tick_period_us": tick_us})
+        first = link.status()["tick"]
+        dropped0 = link.call("get_diag")["telemetry_dropped"]
+        polls = 300 if tick_us == 16000 else 600
+        for _ in range(polls):
+            link.status()
+        last = link.status()["tick"]
+        link.wait_sim(3 * tick_us * 1e-6)
+        diag = link.call("get_diag")
+        frames = [t for t in link.telemetry if first < t["tick"] <= last]
+        link.close()
+    ticks = np.array([t["tick"] for t in frames])
+    assert last - first > 20, "the polls must span many ticks"
+    assert diag["telemetry_dropped"] == dropped0
+    assert ticks.size == last - first and np.all(np.diff(ticks) == 1), "telemetry skipped ticks"

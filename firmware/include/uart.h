@@ -21,8 +21,14 @@ bool write(const uint8_t *data, uint8_t n);
 // Queue a whole frame (tsa/frame.h layout, as tsa_frame_encode makes it) without a frame buffer:
 // all or nothing, false when the ring lacks len + TSA_FRAME_OVERHEAD bytes. Never blocks.
 bool write_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len);
+// Main loop: hold n bytes of the TX ring for the reply of the command about to be handled (false:
+// not that much room). write()/write_frame() take the held room; release_reply_room() returns it
+// when no reply was written. The tick's telemetry never takes held room, so a checked reply
+// always fits, and telemetry needs only its own bytes when no command is being handled.
+bool claim_reply_room(uint8_t n);
+void release_reply_room();
 // The same for an unsolicited frame (BOOT, telemetry) with the device's own sequence counter,
-// queued only if `keep_free` bytes stay free after it. Safe from the tick ISR: writers reserve
+// queued only if `keep_free` bytes (plus any room held for a reply) stay free after it. Safe from the tick ISR: writers reserve
 // their bytes atomically and the UART sends them once every writer has committed.
 bool write_unsolicited(uint8_t type, const uint8_t *payload, uint8_t len, uint16_t keep_free);
 uint16_t tx_free();

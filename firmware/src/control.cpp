@@ -376,10 +376,10 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
         telemetry_countdown = telemetry_decimation;
         tsa_msg_telemetry_t frame;
         build_telemetry(&frame);
-        // Never the room a command reply needs: on a saturated line replies still go out and
-        // telemetry frames are dropped (counted, DIAG.telemetry_dropped).
-        if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, sizeof(frame),
-                                     TSA_FRAME_MAX_BYTES)) {
+        // Never the room held for a command's reply (uart::claim_reply_room): on a saturated line
+        // replies still go out and telemetry frames are dropped (counted, DIAG.telemetry_dropped).
+        // Keeping a whole reply's room free at all times dropped frames behind any queued reply.
+        if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, sizeof(frame), 0)) {
             telemetry_dropped++;
         }
     }

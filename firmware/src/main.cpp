@@ -590,37 +590,48 @@ void handle_frame()
     }
 }
 
+// One step of service_link: decode what has arrived, handle a complete frame. false: wait for bytes.
+bool service_one()
+{
+    int ready = 0;
+    if (decoder.scan < decoder.n) {
+        tsa_frame_decoder_poll(&decoder, &frame, &ready);  // bytes left over after a resync first
+    }
+    if (!ready) {
+        // Feed only once the bytes that can complete the frame in progress are all here:
+        // chasing bytes as they trickle in would keep the CPU awake for the whole frame.
+        // (The RX ISR wakes the main loop when that many bytes are waiting.)
+        uint8_t need = tsa_frame_decoder_needed(&decoder);
+        if (uart::rx_count() < (need == 0 ? 1u : need)) {
+            return false;
+        }
+        const uint8_t *bytes;
+        uint16_t available = uart::rx_peek(&bytes);
+        if (available == 0) {
+            return false;
+        }
+        size_t used = 0;
+        tsa_frame_decoder_feed(&decoder, bytes, available, &used, &frame, &ready);
+        uart::rx_consume((uint16_t)used);
+        last_rx_tick = control::tick_count();
+    }
+    if (ready) {
+        handle_frame();
+    }
+    return true;
+}
+
 // Parse received bytes while the TX ring can take a full reply (flow control without blocking).
 void service_link()
 {
     for (uint8_t budget = 0; budget < 16; ++budget) {  // bounded: at most 16 frames or chunks per pass
-        if (uart::tx_free() < TSA_FRAME_MAX_BYTES) {
+        if (!uart::claim_reply_room(TSA_FRAME_MAX_BYTES)) {
             return;
         }
-        int ready = 0;
-        if (decoder.scan < decoder.n) {
-            tsa_frame_decoder_poll(&decoder, &frame, &ready);  // bytes left over after a resync first
-        }
-        if (!ready) {
-            // Feed only once the bytes that can complete the frame in progress are all here:
-            // chasing bytes as they trickle in would keep the CPU awake for the whole frame.
-            // (The RX ISR wakes the main loop when that many bytes are waiting.)
-            uint8_t need = tsa_frame_decoder_needed(&decoder);
-            if (uart::rx_count() < (need == 0 ? 1u : need)) {
-                break;
-            }
-            const uint8_t *bytes;
-            uint16_t available = uart::rx_peek(&bytes);
-            if (available == 0) {
-                break;
-            }
-            size_t used = 0;
-            tsa_frame_decoder_feed(&decoder, bytes, available, &used, &frame, &ready);
-            uart::rx_consume((uint16_t)used);
-            last_rx_tick = control::tick_count();
-        }
-        if (ready) {
-            handle_frame();
+        bool more = service_one();
+        uart::release_reply_room();
+        if (!more) {
+            break;
         }
     }
     if (tsa_frame_decoder_pending(&decoder) != 0 &&

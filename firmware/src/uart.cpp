@@ -32,6 +32,9 @@ volatile uint8_t rx_wake_at = 1;  // wake the main loop once this many bytes wai
 // commit; fw_tx_head (what the UDRE ISR sends up to) moves once no reservation is unfilled.
 volatile uint8_t tx_reserved;  // end of the reserved bytes
 volatile uint8_t tx_writers;   // reservations not yet committed (the tick can nest in one)
+// Room the main loop holds for the reply of the command it is handling (claim_reply_room): the
+// tick's telemetry leaves it free; the main loop's own writers take it.
+volatile uint8_t reply_claim;
 uint8_t unsolicited_seq;       // SEQ of BOOT and telemetry frames
 }  // namespace
 
@@ -283,11 +286,28 @@ inline void put_frame(uint8_t head, uint8_t seq, uint8_t type, const uint8_t *pa
 }
 }  // namespace
 
+bool claim_reply_room(uint8_t n)
+{
+    bool ok;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        ok = (uint16_t)((FW_TX_RING_BYTES - 1u) - (uint8_t)(tx_reserved - fw_tx_tail)) >= n;
+        reply_claim = ok ? n : 0;
+    }
+    return ok;
+}
+
+void release_reply_room() { reply_claim = 0; }  // one byte: atomic
+
 bool write(const uint8_t *data, uint8_t n)
 {
     uint8_t head;
     bool ok;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { ok = reserve_locked(n, 0, &head); }
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        ok = reserve_locked(n, 0, &head);
+        reply_claim = 0;  // the main loop's reply takes the room it claimed
+    }
     if (!ok) {
         return false;
     }
@@ -303,7 +323,11 @@ bool write_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
     }
     uint8_t head;
     bool ok;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { ok = reserve_locked((uint8_t)(len + TSA_FRAME_OVERHEAD), 0, &head); }
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        ok = reserve_locked((uint8_t)(len + TSA_FRAME_OVERHEAD), 0, &head);
+        reply_claim = 0;  // the main loop's reply takes the room it claimed
+    }
     if (!ok) {
         return false;
     }
@@ -321,7 +345,7 @@ bool write_unsolicited(uint8_t type, const uint8_t *payload, uint8_t len, uint16
     bool ok;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
-        ok = reserve_locked((uint8_t)(len + TSA_FRAME_OVERHEAD), keep_free, &head);
+        ok = reserve_locked((uint8_t)(len + TSA_FRAME_OVERHEAD), (uint16_t)(keep_free + reply_claim), &head);
         if (ok) {
             seq = unsolicited_seq++;  // BOOT (main loop) and telemetry (tick) share the counter
         }
