@@ -85,7 +85,7 @@ uint32_t tick_count();
 struct Timing {
     uint32_t cycles_sum, count;  // since the last take_timing(reset=true)
     uint16_t cycles_max, period_cycles;
-    uint32_t overruns;           // ticks skipped because the previous one was still running
+    uint32_t overruns;           // ticks lost: two periods ended during one tick (a single late one runs right after)
     uint32_t sleep_cycles;       // main loop asleep (minus tick ISR time) since the last reset
     uint32_t telemetry_dropped;  // since boot
 };

@@ -83,6 +83,7 @@ SensorMemo sensor_memo;
 const tsa_params_global_t *global_params;  // main's active global block (sensor transfer functions)
 
 volatile uint8_t in_tick;
+volatile uint8_t tick_late;  // the compare matched again while a tick ran: run it right after
 volatile uint8_t main_sleeping;
 uint32_t t_cycles_sum, t_count, t_overruns;
 uint16_t t_cycles_max;
@@ -309,17 +310,9 @@ int32_t to_counts(uint8_t c, float turns)
     return lrintf(turns * g.cpr);
 }
 
-}  // namespace
-
-// Timer 1 compare: the control tick. Interrupts are re-enabled at entry (ISR_NOBLOCK) so the
-// encoder and UART ISRs preempt it; in_tick guards against re-entry.
-ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
+// One control period: encoders, sensors, models, channels, lease, telemetry, timing.
+inline void run_tick()
 {
-    if (in_tick) {
-        t_overruns++;
-        return;
-    }
-    in_tick = 1;
     int16_t raw[TSA_NUM_CHANNELS];
     encoder::snapshot(raw);
     ticks = ticks + 1u;
@@ -397,6 +390,29 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
         t_tick_in_sleep = 1;
         t_sleep_tick_cycles = (uint16_t)(t_sleep_tick_cycles + cycles);
     }
+}
+
+}  // namespace
+
+// Timer 1 compare: the control tick. Interrupts are re-enabled at entry (ISR_NOBLOCK) so the
+// encoder and UART ISRs preempt it; in_tick guards against re-entry. A compare match that comes
+// while a tick still runs (a burst of received bytes stretched it) is not skipped: that tick
+// runs as soon as the current one ends, so every period plays its row. Only a second match in
+// the same tick is lost (counted: DIAG.tick_overruns).
+ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
+{
+    if (in_tick) {
+        if (tick_late) {
+            t_overruns++;
+        }
+        tick_late = 1;
+        return;
+    }
+    in_tick = 1;
+    do {
+        tick_late = 0;
+        run_tick();
+    } while (tick_late);
     in_tick = 0;
 }
 

@@ -273,7 +273,7 @@ typedef struct {
     uint16_t tick_cycles_max;   /* longest control tick since the last GET_DIAG */
     uint16_t stack_free_min;    /* bytes of painted stack never touched (high-water mark) */
     uint16_t tick_period_cycles;
-    uint16_t tick_overruns;     /* ticks skipped because the previous tick was still running */
+    uint16_t tick_overruns;     /* ticks lost: a second period ended while a tick still ran (one late tick runs right after) */
     uint32_t encoder_errors[4]; /* impossible quadrature transitions per channel */
     uint16_t ram_static;        /* bytes of .data + .bss */
     uint16_t rx_ring_max;       /* receive ring high-water mark, bytes */
