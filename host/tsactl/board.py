@@ -104,7 +104,8 @@ class WireCodec:
             if f.type == _TLM:
                 if len(f.payload) != TELEMETRY_DTYPE.itemsize:
                     return LinkFault("bad_payload", f"telemetry payload {len(f.payload)} bytes, layout {TELEMETRY_DTYPE.itemsize}")
-                return Telemetry(f.seq, f.payload)  # raw bytes: decoded in bulk by TelemetryBuffer.take
+                # raw bytes: decoded in bulk by TelemetryBuffer.take; the tick (first field) times the link
+                return Telemetry(f.seq, f.payload, int.from_bytes(f.payload[:4], "little"))
             if f.type == _BOOT:
                 fields = f.fields()
                 return Boot(int(fields["boot_counter"]), fields)
@@ -282,8 +283,18 @@ class Board:
         self._free_lock = threading.Lock()
         self._keepalive_stop = threading.Event()
         self._keepalive: threading.Thread | None = None
-        self.tick_period_s: float | None = None
+        self._tick_period_s: float | None = None
         self.stream_first_tick: int | None = None
+
+    @property
+    def tick_period_s(self) -> float | None:
+        """The device's control tick, s (None before connect); the link times retransmissions by it too."""
+        return self._tick_period_s
+
+    @tick_period_s.setter
+    def tick_period_s(self, value: float | None) -> None:
+        self._tick_period_s = value
+        self.link.device_tick_s = value
 
     # ---- connection ----------------------------------------------------------------
     @classmethod

@@ -64,6 +64,7 @@ class Ack:
 class Telemetry:
     seq: int
     payload: Any
+    device_tick: int | None = None  # the device's control tick the frame reports (its clock), if known
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,7 @@ class LinkStats:
     sends: int = 0
     retransmissions: int = 0
     fast_retransmissions: int = 0  # of those, re-sent at once because a later command was answered first
+    timeouts_deferred: int = 0  # wall-clock timeouts not acted on: the device's clock had not run that long
     acks: int = 0
     duplicate_acks: int = 0
     stray_acks: int = 0
@@ -129,6 +131,11 @@ class LinkConfig:
     # order: an answer to a command first sent after the last send of an unanswered one means that
     # one (or its answer) was lost, so re-send it now instead of waiting for its timeout.
     fast_retransmit: bool = True
+    # While telemetry flows, a timeout also needs the device's own clock (the ticks telemetry
+    # reports) to have run that long since the send: a simulator or a host descheduled for tens
+    # of ms (no bytes arrive, or they wait unread) is not a lost frame. Silence longer than this
+    # falls back to the wall clock alone (a board unplugged or halted still times out).
+    device_clock_silence_s: float = 0.5
     poll_s: float = 0.002  # how often the reader thread checks retransmission deadlines
 
     def __post_init__(self) -> None:
@@ -153,6 +160,8 @@ class PendingCommand:
         self.deadline = 0.0
         self.first_send_no = 0  # the link's running count of sends at this command's first / last send
         self.last_send_no = 0
+        self.last_sent_tick: int | None = None  # the newest device tick heard when last sent
+        self.deferred = False  # a timeout of the last send was deferred to the device's clock
         self._done = threading.Event()
         self._ack: Ack | None = None
         self._error: LinkError | None = None
@@ -212,6 +221,11 @@ class Link:
         self._boot_event = threading.Event()
         self.last_boot: Boot | None = None
         self._tlm_expected: int | None = None
+        #: Seconds per device tick (the Board sets it from the device's tick period); with it,
+        #: telemetry's tick numbers time the retransmissions too (LinkConfig.device_clock_silence_s).
+        self.device_tick_s: float | None = None
+        self._heard_tick: int | None = None  # newest device tick heard in telemetry
+        self._heard_tick_at = 0.0  # ... and when
         self._closed = False
         self._transport_error: BaseException | None = None
         self._reader: threading.Thread | None = None
@@ -289,6 +303,8 @@ class Link:
         else:
             self.stats.retransmissions += 1
         cmd.last_sent = now
+        cmd.deferred = False
+        cmd.last_sent_tick = self._heard_tick if self._device_clock_live(now) else None
         cmd.deadline = now + self.stats.rto_s
         self.stats.sends += 1
         self.stats.bytes_out += len(cmd.frame)
@@ -356,11 +372,28 @@ class Link:
                 self.stats.fast_retransmissions += 1
                 self._send_locked(lost, now)
 
+    def _device_clock_live(self, now: float) -> bool:
+        return (self.device_tick_s is not None and self._heard_tick is not None
+                and now - self._heard_tick_at <= self.config.device_clock_silence_s)
+
+    def _device_still_on_time(self, cmd: PendingCommand, now: float) -> bool:
+        """The wall-clock timeout passed, but the device's clock (telemetry heard so far) has not
+        yet run the timeout since the send: the device or the host was descheduled."""
+        if cmd.last_sent_tick is None or not self._device_clock_live(now):
+            return False
+        assert self._heard_tick is not None and self.device_tick_s is not None
+        device_elapsed_s = ((self._heard_tick - cmd.last_sent_tick) & 0xFFFFFFFF) * self.device_tick_s
+        return device_elapsed_s < cmd.deadline - cmd.last_sent
+
     def _retransmit_due(self, now: float) -> None:
         backed_off = False
         for seq in list(self._order):
             cmd = self._pending[seq]
             if cmd.deadline > now:
+                continue
+            if self._device_still_on_time(cmd, now):
+                self.stats.timeouts_deferred += 1 if not cmd.deferred else 0
+                cmd.deferred = True
                 continue
             if cmd.tries >= self.config.max_tries and now - cmd.first_sent >= self.config.give_up_after_s:
                 self._pending.pop(seq)
@@ -416,7 +449,7 @@ class Link:
                     if isinstance(ev, Ack):
                         self._handle_ack(ev, now)  # may re-send a command lost before it (fast retransmit)
                     elif isinstance(ev, Telemetry):
-                        self._handle_telemetry(ev)
+                        self._handle_telemetry(ev, now)
                         if self._on_telemetry:
                             callbacks.append(lambda ev=ev: self._on_telemetry(ev))  # type: ignore[misc]
                     elif isinstance(ev, Boot):
@@ -435,8 +468,10 @@ class Link:
             cb()
         return True
 
-    def _handle_telemetry(self, ev: Telemetry) -> None:
+    def _handle_telemetry(self, ev: Telemetry, now: float) -> None:
         self.stats.telemetry_frames += 1
+        if ev.device_tick is not None:
+            self._heard_tick, self._heard_tick_at = ev.device_tick, now
         mod = self.codec.telemetry_seq_modulus
         if self._tlm_expected is not None:
             gap = (ev.seq - self._tlm_expected) % mod
