@@ -233,7 +233,7 @@ def test_port_or_sim_is_required():
 
 def stalled_steps(board: SimulatedBoard, tmp_path: Path, tick_us: int) -> tuple[int, dict, str]:
     """`experiment steps` on ``board`` at a ``tick_us`` tick with the tsactl process stopped
-    (SIGSTOP, a host the OS deschedules) for 1 wall second in the middle of the stream (a 60 s
+    (SIGSTOP, a host the OS deschedules) for 2 wall seconds in the middle of the stream (a 60 s
     lease and a 10 s reply timeout outlast the stop). Returns (exit status, JSON, stderr)."""
     base = board.shaft_turns(3)
     proc = subprocess.Popen([*TSACTL, "experiment", "steps", "--port", board.url, "--tick-us", str(tick_us),
@@ -246,7 +246,7 @@ def stalled_steps(board: SimulatedBoard, tmp_path: Path, tick_us: int) -> tuple[
             time.sleep(0.01)  # the stream plays its second level: the ring is in use
         assert proc.poll() is None, proc.communicate()
         os.kill(proc.pid, signal.SIGSTOP)
-        time.sleep(1.0)
+        time.sleep(2.0)
         os.kill(proc.pid, signal.SIGCONT)
         out, err = proc.communicate(timeout=180)
     finally:
@@ -257,8 +257,8 @@ def stalled_steps(board: SimulatedBoard, tmp_path: Path, tick_us: int) -> tuple[
 
 def test_a_stalled_host_underruns_an_unpaced_board_and_the_command_says_so(tmp_path):
     """Unpaced (no cap, no host lead: the simulator runs on while the host is stopped) the ring
-    runs dry: the command prints its JSON with the count, then exits 1 naming the run. The 1 s
-    stop is longer than the 63-row ring's 0.5 s at the 8 ms tick at any simulator speed above 0.5x."""
+    runs dry: the command prints its JSON with the count, then exits 1 naming the run. The 2 s
+    stop is longer than the 127-row ring's 1.02 s at the 8 ms tick at any simulator speed above 0.51x."""
     with scripted_board(speed=0, host_lead_s=0, elf=ELF, channel_plants={3: "tcs"}, truth=False) as board:
         code, out, err = stalled_steps(board, tmp_path, 8000)
     assert code == 1, err

@@ -95,7 +95,7 @@ def test_bad_stream_value_is_named_before_no_room_and_nothing_is_appended() -> N
         with pytest.raises(Nak) as nak:
             link.call("stream_setpoints", rows=5, mask=0xF, first_row=0, value=bad)
         assert nak.value.error == "TSA_ERR_NAN" and nak.value.field_index == 1
-        assert nak.value.fields["next_row"] == 0 and nak.value.fields["free_slots"] == 63
+        assert nak.value.fields["next_row"] == 0 and nak.value.fields["free_slots"] == link.call("ping")["stream_capacity"]
         bad = [list(r) for r in rows]
         bad[0][3] = -math.inf
         with pytest.raises(Nak) as nak:
@@ -111,7 +111,7 @@ def test_bad_stream_value_is_named_before_no_room_and_nothing_is_appended() -> N
                 assert exc.fields["free_slots"] < 5 and exc.fields["next_row"] == next_row
                 break
             next_row += 5
-            assert next_row <= 100, "the ring never filled"
+            assert next_row <= 200, "the ring never filled"
         # no room and a bad value: the bad value is what the NAK names
         bad = [list(r) for r in rows]
         bad[4][2] = math.nan

@@ -58,6 +58,13 @@ typedef tsa_status_t (*StreamValueFn)(uint8_t c, float value, float *out);
 tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds,
                          uint8_t slow_mask, StreamValueFn slow, uint8_t *bad_channel);
 uint16_t stream_free();
+// The ring's memory is also the model staging area (models.cpp): an upload and a stream never run
+// at once, and sharing them buys the ring 64 more rows (64 ms at 1 kHz) of cover for a host that
+// stalls. lend_stream_memory: with the ring empty, true and *bytes = FW_STREAM_ROWS * 16 bytes
+// (4-aligned); stream_push then refuses (TSA_ERR_STATE) until return_stream_memory. With rows
+// queued: false.
+bool lend_stream_memory(uint8_t **bytes, uint16_t *size);
+void return_stream_memory();
 // For the reply of the command being handled: the tick and free ring rows at which its setpoint
 // change (set_hold, set_model_desired, stream_push) took effect, or now if it changed none.
 void take_effect(uint32_t *tick, uint16_t *free_rows);

@@ -1,7 +1,7 @@
 // Model setpoint spaces: TSA_SPACE_HYSTERETIC (Preisach model, exact inverse on each new setpoint
 // by its integer core, memory state fed with the measured turns) and TSA_SPACE_TCS_CONTRACTION (TCS lookup table every
 // tick), and the chunked model upload (MODEL_CHUNK / MODEL_COMMIT) into one shared staging area.
-// RAM (docs/firmware.md): staging 1176 B (= one tsa_coil_lut_t), Preisach table at L <= 15
+// RAM (docs/firmware.md): staging 1176 B (= one tsa_coil_lut_t, in the stream ring's memory), Preisach table at L <= 15
 // 660 B (its 180-byte header and 120 4-byte Everett entries), Preisach state 500 B, TCS table
 // 1276 B (its integer form, tsa_coil_lut_fixed_t, built at commit from the staged float table;
 // models.cpp static_asserts these figures against sizeof / offsetof).
@@ -30,8 +30,12 @@ namespace models {
 
 void init();
 
-// Upload (main loop). chunk: TSA_ERR_SIZE when it does not fit the staging area.
-tsa_status_t chunk(uint16_t offset, uint8_t len, const uint8_t *data);
+// Upload (main loop). chunk: TSA_ERR_SIZE when it does not fit the staging area; TSA_ERR_STATE
+// with *check = TSA_MODEL_CHECK_STREAMING while stream rows are queued (the staging area is the
+// stream ring's memory, held from the first chunk until the commit or discard_staging).
+tsa_status_t chunk(uint16_t offset, uint8_t len, const uint8_t *data, uint8_t *check);
+// A new session (PING): forget staged bytes not committed, give the ring its memory back.
+void discard_staging();
 // Validate the staged bytes as `kind` for `channel` and swap it in; on failure *check is the
 // TSA_MODEL_CHECK_* naming the problem and the previous model stays active.
 tsa_status_t commit(uint8_t kind, uint8_t channel, uint16_t size, uint8_t *check);

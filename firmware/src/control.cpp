@@ -44,8 +44,10 @@ ChannelState state[TSA_NUM_CHANNELS];
 
 // A row's slot holds counts, or the float bits of a desired value in a model space: the row's
 // kind byte says which, per channel (control::STREAM_COLUMN_*, 2 bits each), fixed on arrival.
-int32_t stream_rows[FW_STREAM_ROWS][TSA_NUM_CHANNELS];
+int32_t stream_rows[FW_STREAM_ROWS][TSA_NUM_CHANNELS] __attribute__((aligned(4)));
 uint8_t stream_kinds[FW_STREAM_ROWS];
+uint8_t stream_lent;  // the rows' memory is the model staging area (lend_stream_memory)
+static_assert(sizeof(stream_rows) >= TSA_MODEL_STAGING_BYTES, "the stream ring's memory holds the model staging area");
 volatile uint8_t stream_head;  // main loop writes
 volatile uint8_t stream_tail;  // tick reads
 
@@ -545,6 +547,21 @@ void set_model_desired(uint8_t mask, const float value[TSA_NUM_CHANNELS])
 
 uint16_t stream_free() { return (uint16_t)(FW_STREAM_ROWS - 1u - stream_used()); }
 
+bool lend_stream_memory(uint8_t **bytes, uint16_t *size)
+{
+    // Only the main loop appends, and the tick is done with a row once it moved the tail past
+    // it: an empty ring seen here stays empty, and no row is read any more.
+    if (stream_used() != 0) {
+        return false;
+    }
+    stream_lent = 1;
+    *bytes = reinterpret_cast<uint8_t *>(stream_rows);
+    *size = (uint16_t)sizeof(stream_rows);
+    return true;
+}
+
+void return_stream_memory() { stream_lent = 0; }
+
 void take_effect(uint32_t *tick, uint16_t *free_rows)
 {
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
@@ -568,6 +585,10 @@ tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NU
     // value is reported before "no room", and nothing is appended either way. Few locals, one
     // pointer per array: on the AVR a stack frame over 64 bytes costs a pointer adjustment per
     // access.
+    if (stream_lent) {
+        *bad_channel = TSA_FIELD_MODEL_STAGED;  // an upload holds the ring's memory
+        return TSA_ERR_STATE;
+    }
     bool room = rows <= stream_free();
     uint8_t head = stream_head;
     uint8_t clamped = 0;

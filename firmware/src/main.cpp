@@ -492,6 +492,7 @@ void handle_frame()
         }
         executed_log.used = 0;
         executed_log.next = 0;
+        models::discard_staging();  // an upload the last session left uncommitted
         fill_hello(&out.hello);
         reply(TSA_MSG_ID_HELLO, &out.hello, sizeof(out.hello), false);
         return;
@@ -566,9 +567,10 @@ void handle_frame()
         starve_watchdog = true;
         break;
     case TSA_MSG_ID_MODEL_CHUNK: {
-        tsa_status_t st = models::chunk(cmd.model_chunk.offset, cmd.model_chunk.len, cmd.model_chunk.data);
+        uint8_t check = TSA_NO_FIELD;
+        tsa_status_t st = models::chunk(cmd.model_chunk.offset, cmd.model_chunk.len, cmd.model_chunk.data, &check);
         if (st != TSA_OK) {
-            nak((uint8_t)st);
+            nak((uint8_t)st, check);
         } else {
             ack();
         }

@@ -7,6 +7,8 @@
 #include <string.h>
 #include <util/atomic.h>
 
+#include "control.h"
+
 extern "C" {
 #include "tsa/coil.h"
 #include "tsa/params.h"
@@ -39,8 +41,19 @@ static_assert(sizeof(tsa_coil_lut_fixed_t) == 1276, "models.h: active TCS table 
 
 enum : uint8_t { MODEL_NONE = 0, MODEL_READY = 1, MODEL_SWAPPING = 2 };
 
-uint8_t staging[TSA_MODEL_STAGING_BYTES] __attribute__((aligned(4)));
+// The staging area is the stream ring's memory, borrowed from the first chunk to the commit
+// (control::lend_stream_memory): nullptr while not held.
+uint8_t *staging;
 uint16_t staged_end;  // bytes staged contiguously from offset 0 since the last commit
+
+void release_staging()
+{
+    staged_end = 0;
+    if (staging != nullptr) {
+        staging = nullptr;
+        control::return_stream_memory();
+    }
+}
 
 uint8_t hyst_table_bytes[PREISACH_TABLE_BYTES] __attribute__((aligned(4)));
 tsa_preisach_state_t hyst_state;
@@ -92,13 +105,26 @@ void init()
     memset(&tcs, 0, sizeof(tcs));
     hyst.channel = TSA_NO_FIELD;
     tcs.channel = TSA_NO_FIELD;
-    staged_end = 0;
+    release_staging();
 }
 
-tsa_status_t chunk(uint16_t offset, uint8_t len, const uint8_t *data)
+tsa_status_t chunk(uint16_t offset, uint8_t len, const uint8_t *data, uint8_t *check)
 {
+    *check = TSA_NO_FIELD;
     if (len == 0 || len > TSA_MODEL_CHUNK_MAX_BYTES || (uint32_t)offset + len > TSA_MODEL_STAGING_BYTES) {
         return TSA_ERR_SIZE;
+    }
+    if (staging == nullptr) {
+        uint16_t size = 0;
+        if (!control::lend_stream_memory(&staging, &size)) {
+            staging = nullptr;
+            *check = TSA_MODEL_CHECK_STREAMING;  // rows still queued: the memory is the ring's
+            return TSA_ERR_STATE;
+        }
+        if (size < TSA_MODEL_STAGING_BYTES) {  // config.h sizes the ring for it (static_assert in control.cpp)
+            release_staging();
+            return TSA_ERR_STATE;
+        }
     }
     memcpy(staging + offset, data, len);
     if (offset <= staged_end && offset + len > staged_end) {
@@ -187,6 +213,8 @@ static tsa_status_t commit_tcs(uint8_t channel, uint16_t size, uint8_t *check)
     return TSA_OK;
 }
 
+void discard_staging() { release_staging(); }
+
 tsa_status_t commit(uint8_t kind, uint8_t channel, uint16_t size, uint8_t *check)
 {
     *check = TSA_NO_FIELD;
@@ -200,7 +228,7 @@ tsa_status_t commit(uint8_t kind, uint8_t channel, uint16_t size, uint8_t *check
     } else if (size > TSA_MODEL_STAGING_BYTES || size == 0) {
         *check = TSA_MODEL_CHECK_SIZE;
         st = TSA_ERR_SIZE;
-    } else if (staged_end < size) {
+    } else if (staging == nullptr || staged_end < size) {
         *check = TSA_MODEL_CHECK_STAGED;
         st = TSA_ERR_STATE;
     } else if (kind == TSA_MODEL_KIND_PREISACH) {
@@ -208,7 +236,7 @@ tsa_status_t commit(uint8_t kind, uint8_t channel, uint16_t size, uint8_t *check
     } else {
         st = commit_tcs(channel, size, check);
     }
-    staged_end = 0;  // every commit consumes the staging area (a Preisach commit builds in it)
+    release_staging();  // every commit consumes the staging area (a Preisach commit builds in it)
     return st;
 }
 
@@ -489,7 +517,13 @@ namespace models {
 
 void init() {}
 
-tsa_status_t chunk(uint16_t, uint8_t, const uint8_t *) { return TSA_ERR_STATE; }
+tsa_status_t chunk(uint16_t, uint8_t, const uint8_t *, uint8_t *check)
+{
+    *check = TSA_NO_FIELD;  // model spaces not built into this firmware
+    return TSA_ERR_STATE;
+}
+
+void discard_staging() {}
 
 tsa_status_t commit(uint8_t, uint8_t, uint16_t, uint8_t *check)
 {

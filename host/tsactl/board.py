@@ -636,9 +636,27 @@ class Board:
         return StreamResult(sent, commands, time.monotonic() - t0, drain_tick - int(st0["tick"]), max(0, total - tail),
                             False, None, final, self.stream_first_tick, int(ack["tick"]), total, reordered)
 
+    def wait_stream_drained(self, timeout_s: float | None = None) -> None:
+        """Wait until the device has played every queued stream row (a model upload borrows the
+        ring's memory as its staging area). Default bound: 3x the rows' play time + 1 s."""
+        capacity = int(self.hello["stream_capacity"])
+        queued = capacity - int(self.status()["stream_free"])
+        if queued <= 0:
+            return
+        if timeout_s is None:
+            timeout_s = 3 * queued * (self.tick_period_s or 0.0) + 1.0
+        end = time.monotonic() + timeout_s
+        while queued > 0:
+            if time.monotonic() > end:
+                raise BoardError(f"{queued} stream rows still queued after {timeout_s:.1f} s; a model upload needs "
+                                 "the setpoint ring empty (its memory is the staging area)")
+            time.sleep(0.005)
+            queued = capacity - int(self.status()["stream_free"])
+
     # ---- model upload (MODEL_CHUNK / MODEL_COMMIT, docs/protocol.md) ----
     def upload_model(self, kind: int, channel: int, data: bytes) -> None:
-        """Stage ``data`` in chunks and commit it as a model of ``kind`` for ``channel`` (1-based).
+        """Stage ``data`` in chunks and commit it as a model of ``kind`` for ``channel`` (1-based),
+        once queued stream rows have played (the staging area is the stream ring's memory).
         Raises DeviceRefused naming the failed check; the device then keeps its previous model."""
         if not 1 <= channel <= p.NUM_CHANNELS:
             raise ValueError(f"channel must be 1..{p.NUM_CHANNELS}, got {channel!r}")
@@ -646,6 +664,7 @@ class Board:
         if not 0 < len(data) <= staging:
             raise ValueError(f"a model is 1..{staging} bytes (the device's staging area), got {len(data)}")
         step = int(lib.TSA_MODEL_CHUNK_MAX_BYTES)
+        self.wait_stream_drained()
         for off in range(0, len(data), step):
             part = data[off : off + step]
             self._request("model_chunk", offset=off, len=len(part), data=part + bytes(step - len(part)))

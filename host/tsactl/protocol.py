@@ -358,13 +358,33 @@ def validate_params(block: str | int, data: bytes) -> ParamCheck:
     return ParamCheck(int(status), int(bad[0]), bid)
 
 
+#: What a MODEL_CHUNK / MODEL_COMMIT NAK's field names (TSA_MODEL_CHECK_*).
+MODEL_CHECKS: dict[int, str] = {
+    int(lib.TSA_MODEL_CHECK_KIND): "unknown model kind",
+    int(lib.TSA_MODEL_CHECK_CHANNEL): "channel out of range",
+    int(lib.TSA_MODEL_CHECK_SIZE): "size differs from the kind's (or L above the device's maximum)",
+    int(lib.TSA_MODEL_CHECK_STAGED): "fewer bytes staged than the size since the last commit",
+    int(lib.TSA_MODEL_CHECK_CONTENT): "the model's own validation failed",
+    int(lib.TSA_MODEL_CHECK_STREAMING): "stream rows are still queued, and the staging area is the stream "
+                                        "ring's memory: upload once the ring has drained",
+}
+
+
 def nak_description(nak: Mapping[str, Any]) -> str:
     """Readable text of a NAK payload dict."""
     cmd = MSG_NAMES.get(int(nak["cmd_type"]), f"0x{int(nak['cmd_type']):02x}")
     text = f"{cmd} refused: {status_name(int(nak['error']))}"
-    if int(nak["field"]) != NO_FIELD and int(nak["block"]) in PARAM_BLOCKS.values():
-        f = param_fields(int(nak["block"]))[int(nak["field"])]
+    fld = int(nak["field"])
+    if fld != NO_FIELD and int(nak["block"]) in PARAM_BLOCKS.values():
+        f = param_fields(int(nak["block"]))[fld]
         text += f" in field {f.name!r} (allowed {f.min:g}..{f.max:g} {f.unit})".rstrip()
+    elif cmd in ("model_chunk", "model_commit") and fld in MODEL_CHECKS:
+        text += f" ({MODEL_CHECKS[fld]})"
+    elif cmd == "stream_setpoints" and fld == int(lib.TSA_FIELD_MODEL_STAGED):
+        text += (" (a model upload is staged but not committed, in the stream ring's memory: "
+                 "commit it, or reconnect (PING) to discard it)")
+    elif cmd == "stream_setpoints" and fld < NUM_CHANNELS:
+        text += f" on channel {fld + 1}"
     if int(nak["error"]) == int(lib.TSA_ERR_SEQUENCE) and "next_row" in nak:
         text += f" (the device appends row {int(nak['next_row'])} next; {int(nak['free_slots'])} free slots)"
     return text

@@ -109,6 +109,11 @@ extern "C" {
 #define TSA_MODEL_CHECK_SIZE 2      /* size differs from the kind's size / L above the maximum (SIZE) */
 #define TSA_MODEL_CHECK_STAGED 3    /* fewer bytes staged than size since the last commit (STATE) */
 #define TSA_MODEL_CHECK_CONTENT 4   /* the model's own validation failed (its status: NAN, PARAM, FORMAT...) */
+#define TSA_MODEL_CHECK_STREAMING 5 /* MODEL_CHUNK NAK (error STATE): stream rows are queued, and the staging
+                                     * area is the stream ring's memory; send again once the ring drained */
+/* STREAM_SETPOINTS NAK field (error STATE): a model upload is staged but not committed (the ring's
+ * memory holds it); MODEL_COMMIT it, or PING (a new session) to discard it. */
+#define TSA_FIELD_MODEL_STAGED 0xFE
 
 /* Setpoint mode per channel. */
 #define TSA_SP_MODE_HOLD 0
