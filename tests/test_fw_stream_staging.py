@@ -40,6 +40,12 @@ def _stream(link: FwLink, first: int, rows: int) -> None:
         link.call("stream_setpoints", rows=5, mask=0x7, first_row=i, value=_ramp(i, 5))
 
 
+def _slow_tick_link(board: SimulatedBoard) -> FwLink:
+    link = FwLink(board)
+    link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 1, "tick_period_us": TICK_US})
+    return link
+
+
 def _played(link: FwLink, first: int, rows: int) -> None:
     """Every row sent was played, in order, with its value: the telemetry setpoints of channels
     1-3 over the stream run through exactly the ramp's rows (in counts, as the device rounds)."""
@@ -57,8 +63,7 @@ def test_upload_behind_queued_rows_is_refused_and_the_rows_still_play() -> None:
     require_sim()
     lut = bytes(ffi.buffer(tcs_lut()))
     with SimulatedBoard(elf=FW_ELF, channel_plants=RIG_PLANTS) as board:
-        link = FwLink(board)
-        link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 1, "tick_period_us": TICK_US})
+        link = _slow_tick_link(board)
         capacity = link.call("ping")["stream_capacity"]
         _stream(link, 0, 100)
         with pytest.raises(Nak) as refused:
@@ -92,8 +97,7 @@ def test_ping_discards_an_uncommitted_upload() -> None:
     require_sim()
     lut = bytes(ffi.buffer(tcs_lut()))
     with SimulatedBoard(elf=FW_ELF, channel_plants=RIG_PLANTS) as board:
-        link = FwLink(board)
-        link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 1, "tick_period_us": TICK_US})
+        link = _slow_tick_link(board)
         for off in range(0, len(lut), 80):  # every byte staged, then the host goes away
             part = lut[off : off + 80]
             link.call("model_chunk", offset=off, len=len(part), data=part + bytes(80 - len(part)))

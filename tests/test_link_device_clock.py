@@ -15,16 +15,10 @@ from tsactl.board import WireCodec
 from tsactl.link import Link, LinkConfig
 from tsactl.telemetry import TELEMETRY_DTYPE
 
+from test_link_faults import VirtualClock as Clock
+
 TICK_S = 0.001
 RTO_S = 0.02
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
 
 
 class Wire:
@@ -81,6 +75,16 @@ def _submit(link: Link) -> None:
     link.submit(p.msg_id("get_status"))
 
 
+def _one_command_sent(device_tick_s: float | None = TICK_S, telemetry: bool = True) -> tuple[Link, Device]:
+    """A link that heard 3 telemetry frames (unless ``telemetry`` is False), then sent one command."""
+    link, _, clock = _link(device_tick_s)
+    dev = Device(link, clock)
+    if telemetry:
+        dev.run(3, TICK_S)
+    _submit(link)
+    return link, dev
+
+
 def test_a_stalled_device_gets_no_retransmission_until_its_clock_runs_the_timeout():
     link, wire, clock = _link()
     dev = Device(link, clock)
@@ -99,30 +103,21 @@ def test_a_stalled_device_gets_no_retransmission_until_its_clock_runs_the_timeou
 def test_ticks_arriving_late_but_together_do_not_count_twice():
     # Host descheduled: 50 ms of telemetry arrives in one read. Each frame moves the device's
     # clock by a tick only, so commands sent just before are not timed out by the burst.
-    link, wire, clock = _link()
-    dev = Device(link, clock)
-    dev.run(3, TICK_S)
-    _submit(link)
-    clock.t += 0.05
+    link, dev = _one_command_sent()
+    dev.clock.t += 0.05
     burst = b"".join(_telemetry(dev.seq + i + 1, dev.tick + i + 1) for i in range(10))
     link.feed(burst)
     assert link.stats.retransmissions == 0 and link.stats.timeouts_deferred == 1
 
 
 def test_a_lost_command_is_resent_after_the_timeout_when_the_device_runs():
-    link, wire, clock = _link()
-    dev = Device(link, clock)
-    dev.run(3, TICK_S)
-    _submit(link)
+    link, dev = _one_command_sent()
     dev.run(int(RTO_S / TICK_S) + 1, TICK_S)  # real time and device time agree
     assert link.stats.retransmissions == 1 and link.stats.timeouts_deferred == 0
 
 
 def test_silence_longer_than_the_limit_falls_back_to_the_wall_clock():
-    link, wire, clock = _link()
-    dev = Device(link, clock)
-    dev.run(3, TICK_S)
-    _submit(link)
+    link, dev = _one_command_sent()
     dev.stall(link.config.device_clock_silence_s - 0.01)
     assert link.stats.retransmissions == 0
     dev.stall(0.02)  # the board went quiet for good (unplugged, halted): time out on the wall clock
@@ -131,10 +126,6 @@ def test_silence_longer_than_the_limit_falls_back_to_the_wall_clock():
 
 def test_without_telemetry_or_tick_period_the_wall_clock_alone_times_out():
     for device_tick_s, with_telemetry in ((TICK_S, False), (None, True)):
-        link, wire, clock = _link(device_tick_s)
-        dev = Device(link, clock)
-        if with_telemetry:
-            dev.run(3, TICK_S)
-        _submit(link)
+        link, dev = _one_command_sent(device_tick_s, with_telemetry)
         dev.stall(RTO_S + 0.003)
         assert link.stats.retransmissions == 1 and link.stats.timeouts_deferred == 0

@@ -58,9 +58,17 @@ def _phase(pipeline: int) -> list[dict]:
     in_window = (tlm["tick"] > result.first_push_tick) & (tlm["tick"] <= result.hold_tick) \
         if result.first_push_tick is not None and result.hold_tick is not None else np.zeros(tlm["tick"].size, bool)
     window_ticks = (result.hold_tick - result.first_push_tick) if in_window.any() else 0
+    # The stream's own span, first row played to the hold, in simulated seconds (device ticks at the
+    # measured tick rate): rows accepted per second while streaming. The phase figure below also
+    # counts the set-up before the first push and the ring's drain at the end.
+    ticks_per_s = diag["tick_count"] / sim_s
+    stream_s = window_ticks / ticks_per_s if window_ticks else 0.0
     return [
         {"name": f"{tag}.completed", "value": 1, "unit": "bool"},
-        {"name": f"{tag}.setpoints_per_sim_s (4-channel rows)", "value": result.rows_sent / sim_s, "unit": "rows/s"},
+        {"name": f"{tag}.setpoints_per_sim_s_streaming (4-channel rows, first row to hold)",
+         "value": result.rows_sent / stream_s if stream_s else 0.0, "unit": "rows/s"},
+        {"name": f"{tag}.setpoints_per_sim_s (4-channel rows, whole phase with set-up and drain)",
+         "value": result.rows_sent / sim_s, "unit": "rows/s"},
         {"name": f"{tag}.underruns_60s_rows", "value": result.underruns, "unit": "ticks"},
         {"name": f"{tag}.rows_played_minus_sent", "value": (result.rows_played or 0) - result.rows_sent, "unit": "rows"},
         {"name": f"{tag}.reordered_commands", "value": result.reordered, "unit": "commands"},
