@@ -27,7 +27,7 @@ def test_stream_one_row_per_tick_then_underrun_holds_last() -> None:
         rows = [[0.01 * k, -0.02 * k, 0.5, 0.0] for k in range(1, 41)]  # 40 ticks of a ramp
         for i in range(0, 40, 5):
             ack = link.call("stream_setpoints", rows=5, mask=0x7, first_row=i, value=rows[i : i + 5])
-        assert capacity == 127 and 0 <= ack["free_slots"] <= capacity - 5
+        assert capacity == 255 and capacity - 40 <= ack["free_slots"] <= capacity - 5  # narrow rows: a slot each
         link.wait_sim(0.6)
         st = link.status()
         link.close()

@@ -111,7 +111,7 @@ def test_bad_stream_value_is_named_before_no_room_and_nothing_is_appended() -> N
                 assert exc.fields["free_slots"] < 5 and exc.fields["next_row"] == next_row
                 break
             next_row += 5
-            assert next_row <= 200, "the ring never filled"
+            assert next_row <= 300, "the ring never filled"
         # no room and a bad value: the bad value is what the NAK names
         bad = [list(r) for r in rows]
         bad[4][2] = math.nan

@@ -57,11 +57,12 @@ typedef tsa_status_t (*StreamValueFn)(uint8_t c, float value, float *out);
 // TSA_ERR_SIZE, nothing appended.
 tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds,
                          uint8_t slow_mask, StreamValueFn slow, uint8_t *bad_channel);
-uint16_t stream_free();
+uint16_t stream_free();  // free 8-byte slots (a row takes 1 or 2: tsa/messages.h)
+void stream_state(uint16_t *free_slots, uint16_t *rows);  // both at one instant (rows queued)
 // The ring's memory is also the model staging area (models.cpp): an upload and a stream never run
-// at once, and sharing them buys the ring 64 more rows (64 ms at 1 kHz) of cover for a host that
-// stalls. lend_stream_memory: with the ring empty, true and *bytes = FW_STREAM_ROWS * 16 bytes
-// (4-aligned); stream_push then refuses (TSA_ERR_STATE) until return_stream_memory. With rows
+// at once, and sharing them buys the ring 1 KiB more (255 ms of turns rows at 1 kHz, was 63) of cover for a host that
+// stalls. lend_stream_memory: with the ring empty, true and *bytes = the ring's 2 KiB
+// (4-aligned, FW_STREAM_SLOTS x 8); stream_push then refuses (TSA_ERR_STATE) until return_stream_memory. With rows
 // queued: false.
 bool lend_stream_memory(uint8_t **bytes, uint16_t *size);
 void return_stream_memory();

@@ -42,14 +42,26 @@ enum { OUT_DRIVE = 0, OUT_COAST = 1, OUT_BRAKE = 2 };
 control::ChannelGains gains[TSA_NUM_CHANNELS];
 ChannelState state[TSA_NUM_CHANNELS];
 
-// A row's slot holds counts, or the float bits of a desired value in a model space: the row's
-// kind byte says which, per channel (control::STREAM_COLUMN_*, 2 bits each), fixed on arrival.
-int32_t stream_rows[FW_STREAM_ROWS][TSA_NUM_CHANNELS] __attribute__((aligned(4)));
-uint8_t stream_kinds[FW_STREAM_ROWS];
-uint8_t stream_lent;  // the rows' memory is the model staging area (lend_stream_memory)
-static_assert(sizeof(stream_rows) >= TSA_MODEL_STAGING_BYTES, "the stream ring's memory holds the model staging area");
+// The setpoint ring: 8-byte slots (tsa/messages.h, TSA_STREAM_NARROW_MAX_DELTA). A narrow row is
+// one slot of four int16 changes of counts from the row before (kind byte STREAM_ROW_NARROW); a
+// wide row is two slots holding four int32: counts, or the float bits of a desired value in a
+// model space, as its kind byte says per channel (control::STREAM_COLUMN_*, 2 bits each, fixed
+// on arrival; both slots carry it). At 1 kHz a turns stream is narrow: 255 ms of rows in 2 KiB.
+const uint8_t STREAM_ROW_NARROW = 0xFF;  // kind 3 is no column kind: every channel's bits set
+int16_t stream_slots[FW_STREAM_SLOTS][TSA_NUM_CHANNELS] __attribute__((aligned(4)));
+uint8_t stream_kinds[FW_STREAM_SLOTS];
+uint8_t stream_lent;  // the slots' memory is the model staging area (lend_stream_memory)
+static_assert(sizeof(stream_slots) >= TSA_MODEL_STAGING_BYTES, "the stream ring's memory holds the model staging area");
+static_assert(sizeof(stream_slots[0]) == 8 && TSA_STREAM_NARROW_MAX_DELTA == INT16_MAX, "narrow slot layout");
 volatile uint8_t stream_head;  // main loop writes
 volatile uint8_t stream_tail;  // tick reads
+volatile uint8_t stream_rows_queued;  // rows (not slots) in the ring
+// The counts of the last row appended (main loop) and of the last row played (tick), the base of
+// a narrow row's changes: equal whenever the ring is empty (rows play once each, in order), and
+// both 0 at boot. pushed_kinds: the last appended row's kind byte (a narrow row needs counts there).
+int32_t pushed_counts[TSA_NUM_CHANNELS];
+uint8_t pushed_kinds;
+int32_t played_counts[TSA_NUM_CHANNELS];
 
 volatile uint32_t ticks;
 uint32_t underruns;
@@ -102,7 +114,7 @@ inline int32_t float_key(float f)
     return b < 0 ? (int32_t)((b ^ 0x7FFFFFFFL) + 1) : b;
 }
 
-inline uint8_t stream_used() { return (uint8_t)((stream_head - stream_tail) & (FW_STREAM_ROWS - 1u)); }
+inline uint8_t stream_used() { return (uint8_t)(stream_head - stream_tail); }  // slots
 
 // Interrupts off. The first change of a command counts (set_setpoint: the hold before the models).
 inline void note_effect_locked()
@@ -110,7 +122,7 @@ inline void note_effect_locked()
     if (!effect_noted) {
         effect_noted = 1;
         effect_tick = ticks;
-        effect_free = (uint16_t)(FW_STREAM_ROWS - 1u - stream_used());
+        effect_free = (uint16_t)(FW_STREAM_SLOTS - 1u - stream_used());
     }
 }
 
@@ -139,7 +151,7 @@ inline void stop(uint8_t c, uint8_t fault, uint8_t how)
     output(c, how, 0);
 }
 
-void control_channel(uint8_t c, int16_t raw, const int32_t *row)
+void control_channel(uint8_t c, int16_t raw, const int32_t *row, uint8_t row_kinds)
 {
     ChannelState &s = state[c];
     const control::ChannelGains &g = gains[c];
@@ -149,7 +161,7 @@ void control_channel(uint8_t c, int16_t raw, const int32_t *row)
     int32_t sp = s.hold;
     if (s.mode == TSA_SP_MODE_STREAM) {
         if (row != nullptr) {
-            uint8_t kind = (uint8_t)((stream_kinds[stream_tail] >> (2u * c)) & 3u);
+            uint8_t kind = (uint8_t)((row_kinds >> (2u * c)) & 3u);
             if (kind == control::STREAM_COLUMN_COUNTS) {
                 sp = row[c];
                 s.hold = sp;  // an underrun holds the last streamed setpoint
@@ -344,18 +356,37 @@ inline void run_tick()
         }
     }
     const int32_t *row = nullptr;
+    int32_t wide[TSA_NUM_CHANNELS];
+    uint8_t row_kinds = 0;
+    uint8_t tail = stream_tail;
     if (streaming) {
         if (stream_used() != 0) {
-            row = stream_rows[stream_tail];
+            row_kinds = stream_kinds[tail];
+            if (row_kinds == STREAM_ROW_NARROW) {
+                const int16_t *change = stream_slots[tail];
+                for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+                    played_counts[c] += change[c];
+                }
+                row = played_counts;
+                row_kinds = 0;  // every column counts
+                tail = (uint8_t)(tail + 1u);
+            } else {
+                memcpy(wide, stream_slots[tail], 8);
+                memcpy(wide + 2, stream_slots[(uint8_t)(tail + 1u)], 8);  // the ring may wrap between the halves
+                memcpy(played_counts, wide, sizeof(wide));  // model columns too: a narrow row never follows them
+                row = wide;
+                tail = (uint8_t)(tail + 2u);
+            }
         } else {
             underruns++;
         }
     }
     for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-        control_channel(c, raw[c], row);
+        control_channel(c, raw[c], row, row_kinds);
     }
     if (row != nullptr) {
-        stream_tail = (uint8_t)((stream_tail + 1u) & (FW_STREAM_ROWS - 1u));
+        stream_tail = tail;
+        stream_rows_queued = (uint8_t)(stream_rows_queued - 1u);
     }
 
     if (lease_armed && lease_timeout_us != 0) {
@@ -545,7 +576,16 @@ void set_model_desired(uint8_t mask, const float value[TSA_NUM_CHANNELS])
     }
 }
 
-uint16_t stream_free() { return (uint16_t)(FW_STREAM_ROWS - 1u - stream_used()); }
+uint16_t stream_free() { return (uint16_t)(FW_STREAM_SLOTS - 1u - stream_used()); }
+
+void stream_state(uint16_t *free_slots, uint16_t *rows)
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        *free_slots = (uint16_t)(FW_STREAM_SLOTS - 1u - stream_used());
+        *rows = stream_rows_queued;
+    }
+}
 
 bool lend_stream_memory(uint8_t **bytes, uint16_t *size)
 {
@@ -555,8 +595,8 @@ bool lend_stream_memory(uint8_t **bytes, uint16_t *size)
         return false;
     }
     stream_lent = 1;
-    *bytes = reinterpret_cast<uint8_t *>(stream_rows);
-    *size = (uint16_t)sizeof(stream_rows);
+    *bytes = reinterpret_cast<uint8_t *>(stream_slots);
+    *size = (uint16_t)sizeof(stream_slots);
     return true;
 }
 
@@ -572,7 +612,7 @@ void take_effect(uint32_t *tick, uint16_t *free_rows)
             effect_noted = 0;
         } else {
             *tick = ticks;
-            *free_rows = (uint16_t)(FW_STREAM_ROWS - 1u - stream_used());
+            *free_rows = (uint16_t)(FW_STREAM_SLOTS - 1u - stream_used());
         }
     }
 }
@@ -580,22 +620,28 @@ void take_effect(uint32_t *tick, uint16_t *free_rows)
 tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds,
                          uint8_t slow_mask, StreamValueFn slow, uint8_t *bad_channel)
 {
-    // One pass in row order, straight into the ring slots (free until published: the tick does
-    // not read them); rows that would not fit are still checked (into a scratch row), so a bad
-    // value is reported before "no room", and nothing is appended either way. Few locals, one
-    // pointer per array: on the AVR a stack frame over 64 bytes costs a pointer adjustment per
-    // access.
     if (stream_lent) {
         *bad_channel = TSA_FIELD_MODEL_STAGED;  // an upload holds the ring's memory
         return TSA_ERR_STATE;
     }
-    bool room = rows <= stream_free();
+    // One pass in row order: each row's values into `row`, then into the free slots after the
+    // head (free until published: the tick does not read them), narrow (one slot of changes) when
+    // it and the row before hold counts in every column and no change exceeds int16, else wide
+    // (two slots). Rows that would not fit are still checked, so a bad value is reported before
+    // "no room", and nothing is appended either way (the narrow base is committed with the head).
+    // Few locals, one pointer per array: on the AVR a stack frame over 64 bytes costs a pointer
+    // adjustment per access.
+    uint8_t free_slots = (uint8_t)stream_free();
     uint8_t head = stream_head;
+    bool room = true;
     uint8_t clamped = 0;
-    int32_t scratch[TSA_NUM_CHANNELS];
+    int32_t row[TSA_NUM_CHANNELS];
+    int32_t base[TSA_NUM_CHANNELS];
+    memcpy(base, pushed_counts, sizeof(base));
+    bool base_counts = pushed_kinds == 0;
     const float *src = values[0];
     for (uint8_t r = 0; r < rows; ++r) {
-        int32_t *dst = room ? stream_rows[head] : scratch;
+        int32_t *dst = row;
         const ChannelGains *g = gains;
         uint8_t column_kinds = kinds;
         for (uint8_t bit = 1; bit < (1u << TSA_NUM_CHANNELS);
@@ -635,17 +681,45 @@ tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NU
                 *dst = lrintf(t * g->cpr);
             }
         }
-        if (room) {
-            stream_kinds[head] = kinds;
+        bool narrow = base_counts && kinds == 0;
+        for (uint8_t c = 0; narrow && c < TSA_NUM_CHANNELS; ++c) {
+            int32_t change = row[c] - base[c];  // counts within the soft limits: no overflow
+            narrow = change >= -TSA_STREAM_NARROW_MAX_DELTA - 1 && change <= TSA_STREAM_NARROW_MAX_DELTA;
         }
-        head = (uint8_t)((head + 1u) & (FW_STREAM_ROWS - 1u));
+        uint8_t need = narrow ? 1u : 2u;
+        if (need > free_slots) {
+            room = false;
+        }
+        if (room) {
+            free_slots = (uint8_t)(free_slots - need);
+            if (narrow) {
+                int16_t *slot = stream_slots[head];
+                for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+                    slot[c] = (int16_t)(row[c] - base[c]);
+                }
+                stream_kinds[head] = STREAM_ROW_NARROW;
+                head = (uint8_t)(head + 1u);
+            } else {
+                memcpy(stream_slots[head], row, 8);
+                stream_kinds[head] = kinds;
+                head = (uint8_t)(head + 1u);
+                memcpy(stream_slots[head], row + 2, 8);
+                stream_kinds[head] = kinds;
+                head = (uint8_t)(head + 1u);
+            }
+        }
+        memcpy(base, row, sizeof(base));
+        base_counts = kinds == 0;
     }
     if (!room) {
         return TSA_ERR_SIZE;
     }
+    memcpy(pushed_counts, base, sizeof(base));  // the tick never reads these
+    pushed_kinds = kinds;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         stream_head = head;  // publish after the rows are written
+        stream_rows_queued = (uint8_t)(stream_rows_queued + rows);
         note_effect_locked();
         for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
             if (mask & (1u << c)) {

@@ -165,7 +165,7 @@ void fill_hello(tsa_msg_hello_t *h)
     h->param_source = param_source;
     h->num_channels = TSA_NUM_CHANNELS;
     h->max_payload = TSA_FRAME_MAX_PAYLOAD;
-    h->stream_capacity = FW_STREAM_ROWS - 1u;
+    h->stream_capacity = FW_STREAM_SLOTS - 1u;
     h->link_window = TSA_LINK_WINDOW;
     h->reply_cache = TSA_LINK_REPLY_CACHE;
 }
@@ -366,7 +366,7 @@ void cmd_status()
         s.mode[c] = snap.mode[c];
     }
     s.boot_counter = boot_counter;
-    s.stream_free = control::stream_free();
+    control::stream_state(&s.stream_free, &s.stream_rows);  // one snapshot: no tick between them
     s.reset_cause = sysdiag::reset_cause();
     s.param_source = param_source;
     s.eeprom_busy = storage::busy() ? 1 : 0;

@@ -2,6 +2,7 @@
 
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/pgmspace.h>
 #include <math.h>
 #include <util/atomic.h>
 
@@ -14,7 +15,7 @@ const uint8_t ADS_CONFIG_HI = 0x40u;
 const uint8_t ADS_CONFIG_LO_BASE = 0x03u;  // | DR << 5
 const float ADS_VOLTS_PER_CODE = 6.144f / 32768.0f;
 const float ADC0_VOLTS_PER_CODE = 5.0f / 1024.0f;
-const uint16_t ADS_SPS[8] = {8, 16, 32, 64, 128, 250, 475, 860};
+const uint16_t ADS_SPS[8] PROGMEM = {8, 16, 32, 64, 128, 250, 475, 860};  // flash: read at configuration only
 
 enum Phase : uint8_t {
     PH_CONFIG = 0,   // write config (pointer 1, two bytes)
@@ -128,7 +129,7 @@ void apply(const tsa_params_global_t &g)
     uint8_t dr = g.ads_data_rate & 7u;
     // Read once per conversion (or per configured interval): ceil(interval / tick), at least every tick.
     uint32_t conv_us = g.ads_read_interval_ms != 0 ? (uint32_t)g.ads_read_interval_ms * 1000UL
-                                                   : (1000000UL + ADS_SPS[dr] - 1u) / ADS_SPS[dr];
+                                                   : (1000000UL + pgm_read_word(&ADS_SPS[dr]) - 1u) / pgm_read_word(&ADS_SPS[dr]);
     uint16_t period = (uint16_t)((conv_us + g.tick_period_us - 1u) / g.tick_period_us);
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {

@@ -486,16 +486,17 @@ class Board:
         return self.tlm.take(clear)
 
     # ---- streaming -----------------------------------------------------------------
-    def stream_free_estimate(self, capacity: int, in_flight_rows: int) -> int:
-        """Free rows in the device ring now: the newest executed command's report plus the rows
-        consumed since (one per tick, seen in telemetry), minus rows sent but not acknowledged."""
+    def stream_free_estimate(self, capacity: int, in_flight_slots: int) -> int:
+        """Free slots in the device ring now, at least: the newest executed command's report plus
+        one slot per tick since (seen in telemetry; a row played takes one or two), minus the
+        slots of rows sent but not acknowledged."""
         with self._free_lock:
             best = self._best_free
         if best is None:
             return 0
         tick_now = self.tlm.last_tick
         elapsed = 0 if tick_now is None else max(0, (tick_now - best[0]) & 0xFFFFFFFF if tick_now >= best[0] else 0)
-        return max(0, min(capacity, best[1] + elapsed) - in_flight_rows)
+        return max(0, min(capacity, best[1] + elapsed) - in_flight_slots)
 
     def stream(self, traj: Trajectory, *, stop: threading.Event | None = None,
                progress: Callable[[int, int], None] | None = None, wall_timeout_s: float | None = None,
@@ -524,14 +525,24 @@ class Board:
         full = np.zeros((rows.shape[0], p.NUM_CHANNELS))
         for j, ch in enumerate(traj.channels):
             full[:, ch - 1] = rows[:, j]
-        capacity = int(self.hello["stream_capacity"])
+        capacity = int(self.hello["stream_capacity"])  # 8-byte slots
         max_rows = p.STREAM_MAX_TICKS
+        # Slots each row takes (tsa/messages.h, TSA_STREAM_NARROW_MAX_DELTA): one when the device
+        # can store it narrow for sure, else two. Only this host's own rows are the base (the
+        # first row's is not known), and the margin below int16 covers rounding.
+        turns_only = all(self._space(ch) == "motor_rev" for ch in traj.channels)
+        cpr = np.asarray(self.tlm.counts_per_rev, dtype=float)
+        change = np.abs(np.diff(full, axis=0)) * cpr if full.shape[0] > 1 else np.zeros((0, p.NUM_CHANNELS))
+        narrow = np.concatenate([[False], (change.max(axis=1, initial=0.0) < 0.9 * int(lib.TSA_STREAM_NARROW_MAX_DELTA))
+                                 & turns_only])
+        slot_cost = np.where(narrow, 1, 2)
+        cum_slots = np.concatenate([[0], np.cumsum(slot_cost)])  # slots of rows [0, i)
         self.stream_first_tick = None  # device tick of the first push, once acknowledged
         st0 = self.status()  # also a fresh free-slot report
         underruns0 = int(st0["underruns"])
         base_row = int(st0["stream_next_row"])  # the device's running row index of full[0]
         boots0 = len(self.resets)
-        in_flight: list[tuple[Any, int, int, int]] = []  # (PendingCommand, rows, submission index, first row)
+        in_flight: list[tuple[Any, int, int, int]] = []  # (PendingCommand, slots, submission index, first row)
         ack_ticks: dict[int, int] = {}  # submission index -> device tick of execution
         sent = commands = refused = 0
         t0 = time.monotonic()
@@ -581,10 +592,11 @@ class Board:
                 continue
             if sent >= n:
                 break
-            rows_in_flight = sum(entry[1] for entry in in_flight)
-            free = self.stream_free_estimate(capacity, rows_in_flight)
-            k = min(max_rows, free, n - sent)
-            queued = capacity - free - rows_in_flight  # rows the device still has to play
+            slots_in_flight = sum(entry[1] for entry in in_flight)
+            free = self.stream_free_estimate(capacity, slots_in_flight)
+            fits = int(np.searchsorted(cum_slots, cum_slots[sent] + free, side="right")) - 1 - sent  # rows in `free` slots
+            k = min(max_rows, fits, n - sent)
+            queued = capacity - free - slots_in_flight  # slots the device still has to play
             if k < min(max_rows, n - sent) and (in_flight or queued > capacity // 4):
                 if in_flight:
                     in_flight[0][0].wait(0.002)
@@ -604,7 +616,7 @@ class Board:
             self._last_cmd = time.monotonic()
             cmd = self.link.submit(stream_id, p.pack("stream_setpoints", rows=k, mask=mask,
                                                      first_row=(base_row + sent) & 0xFFFF, value=chunk.tolist()))
-            in_flight.append((cmd, k, commands, sent))
+            in_flight.append((cmd, int(cum_slots[sent + k] - cum_slots[sent]), commands, sent))
             sent += k
             commands += 1
             if progress is not None:
@@ -623,10 +635,10 @@ class Board:
             return StreamResult(sent, commands, time.monotonic() - t0, 0, 0, True, None, final,
                                 self.stream_first_tick, reordered=reordered)
         st = self.status()
-        drain_tick = int(st["tick"]) + (capacity - int(st["stream_free"]))
+        drain_tick = int(st["tick"]) + int(st["stream_rows"])  # one row a tick
         while int(st["stream_free"]) < capacity:  # wait for the ring to drain
             if len(self.resets) > boots0:
-                raise DeviceReset(f"device rebooted while the last {capacity - int(st['stream_free'])} rows played")
+                raise DeviceReset(f"device rebooted while the last {int(st['stream_rows'])} rows played")
             time.sleep(0.002)
             st = self.status()
         ack = self.hold(final)
@@ -639,8 +651,7 @@ class Board:
     def wait_stream_drained(self, timeout_s: float | None = None) -> None:
         """Wait until the device has played every queued stream row (a model upload borrows the
         ring's memory as its staging area). Default bound: 3x the rows' play time + 1 s."""
-        capacity = int(self.hello["stream_capacity"])
-        queued = capacity - int(self.status()["stream_free"])
+        queued = int(self.status()["stream_rows"])
         if queued <= 0:
             return
         if timeout_s is None:
@@ -651,7 +662,7 @@ class Board:
                 raise BoardError(f"{queued} stream rows still queued after {timeout_s:.1f} s; a model upload needs "
                                  "the setpoint ring empty (its memory is the staging area)")
             time.sleep(0.005)
-            queued = capacity - int(self.status()["stream_free"])
+            queued = int(self.status()["stream_rows"])
 
     # ---- model upload (MODEL_CHUNK / MODEL_COMMIT, docs/protocol.md) ----
     def upload_model(self, kind: int, channel: int, data: bytes) -> None:

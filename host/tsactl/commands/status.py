@@ -17,7 +17,7 @@ def _text(d: dict) -> str:
     h, s = d["hello"], d["status"]
     lines = [f"board: protocol {h['protocol_version']}, build 0x{h['build_id']:08x}, boot #{h['boot_counter']}, "
              f"reset cause 0x{h['reset_cause']:02x}, params from {d['param_source']}",
-             f"tick {s['tick']}, lease {'ok' if s['lease_ok'] else 'EXPIRED'}, stream ring {s['stream_free']} free, "
+             f"tick {s['tick']}, lease {'ok' if s['lease_ok'] else 'EXPIRED'}, stream ring {s['stream_free']} slots free ({s['stream_rows']} rows queued), "
              f"underruns {s['underruns']}",
              f"device link: {s['frames_ok']} frames ok, {s['crc_errors']} CRC errors, {s['rx_overruns']} overruns, "
              f"{s['duplicates']} duplicates"]

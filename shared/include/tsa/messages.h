@@ -20,11 +20,19 @@
 extern "C" {
 #endif
 
-#define TSA_PROTOCOL_VERSION 4 /* 2: stream row index (first_row / next_row), reply cache 7;
+#define TSA_PROTOCOL_VERSION 5 /* 2: stream row index (first_row / next_row), reply cache 7;
                                 * 3: STATUS commands_executed, stale_frames;
-                                * 4: telemetry in counts, 56 bytes, link counters only in STATUS */
+                                * 4: telemetry in counts, 56 bytes, link counters only in STATUS;
+                                * 5: the setpoint ring counts 8-byte slots (a row takes 1 or 2:
+                                *    TSA_STREAM_NARROW_MAX_DELTA), STATUS stream_rows */
 #define TSA_NUM_CHANNELS 4
 #define TSA_STREAM_MAX_TICKS 5   /* setpoint rows per STREAM_SETPOINTS frame */
+/* The setpoint ring holds 8-byte slots. A row takes one ("narrow": per channel the change in
+ * counts from the row before, int16) when it and the row appended before it hold counts in every
+ * column (turns-space channels and columns outside the mask) and no column changes by more than
+ * this many counts; otherwise two (four int32: counts, or the float bits of a model-space value).
+ * HELLO stream_capacity, ACK / NAK free_slots and STATUS stream_free count slots. */
+#define TSA_STREAM_NARROW_MAX_DELTA 32767
 #define TSA_PARAM_MAX_BYTES 88   /* largest parameter block carried by SET_PARAMS / PARAMS */
 #define TSA_LINK_WINDOW 4        /* commands the host may have in flight without a reply */
 #define TSA_LINK_REPLY_CACHE 7   /* replies the device keeps for re-sends: 2 W - 1 makes W exactly-once */
@@ -122,7 +130,7 @@ extern "C" {
 typedef struct {
     uint8_t cmd_type;   /* type of the command acknowledged */
     uint8_t reserved;
-    uint16_t free_slots; /* free rows in the setpoint ring after this command */
+    uint16_t free_slots; /* free 8-byte slots in the setpoint ring after this command */
     uint32_t tick;       /* device tick counter when the command executed */
     uint16_t next_row;   /* running index (mod 65536) of the next row STREAM_SETPOINTS appends */
     uint16_t reserved2;
@@ -134,7 +142,7 @@ typedef struct {
     uint8_t field;      /* parameter field index (tsa/params.h), or TSA_NO_FIELD */
     uint8_t block;      /* parameter block id, or TSA_NO_FIELD */
     uint16_t next_row;  /* as in the ACK: the row a STREAM_SETPOINTS must start at */
-    uint16_t free_slots; /* free rows in the setpoint ring */
+    uint16_t free_slots; /* free 8-byte slots in the setpoint ring */
 } tsa_msg_nak_t;
 
 typedef struct {
@@ -145,7 +153,7 @@ typedef struct {
     uint8_t param_source;     /* TSA_PARAM_SOURCE_* */
     uint8_t num_channels;
     uint8_t max_payload;
-    uint16_t stream_capacity; /* rows in the setpoint ring */
+    uint16_t stream_capacity; /* 8-byte slots in the setpoint ring (TSA_STREAM_NARROW_MAX_DELTA) */
     uint8_t link_window;
     uint8_t reply_cache;      /* replies kept for re-sends (TSA_LINK_REPLY_CACHE) */
 } tsa_msg_hello_t;
@@ -172,7 +180,7 @@ typedef struct {
     uint8_t eeprom_busy;        /* a SAVE_PARAMS is being written */
     uint8_t lease_ok;
     uint16_t stream_next_row;   /* running index of the next row STREAM_SETPOINTS appends */
-    uint16_t reserved;
+    uint16_t stream_rows;       /* rows queued in the ring (stream_free counts slots) */
     uint32_t commands_executed; /* commands run since boot (not re-sends, not PING, not malformed) */
     uint32_t stale_frames;      /* copies of commands already run, their reply gone: dropped unanswered */
 } tsa_msg_status_t;
