@@ -57,6 +57,11 @@ typedef tsa_status_t (*StreamValueFn)(uint8_t c, float value, float *out);
 // TSA_ERR_SIZE, nothing appended.
 tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds,
                          uint8_t slow_mask, StreamValueFn slow, uint8_t *bad_channel);
+// STREAM_COUNTS: `rows` rows of counts (the first, then changes from the row before), clamped to
+// the soft limits, columns outside mask hold 0 turns; TSA_ERR_SIZE when they do not fit (nothing
+// appended), TSA_ERR_STATE while the model staging area holds the ring's memory.
+tsa_status_t stream_push_counts(uint8_t mask, uint8_t rows, const int32_t first[TSA_NUM_CHANNELS],
+                                const int16_t change[][TSA_NUM_CHANNELS]);
 uint16_t stream_free();  // free 8-byte slots (a row takes 1 or 2: tsa/messages.h)
 void stream_state(uint16_t *free_slots, uint16_t *rows);  // both at one instant (rows queued)
 // The ring's memory is also the model staging area (models.cpp): an upload and a stream never run

@@ -617,6 +617,80 @@ void take_effect(uint32_t *tick, uint16_t *free_rows)
     }
 }
 
+namespace {
+// Append one row after *head if it fits in *free_slots: narrow (one slot of int16 changes from
+// `base`) when `base` and the row hold counts in every column (base_counts, kinds == 0) and every
+// change fits, else wide (two slots). The slots are free until published (the tick does not read
+// them), so a narrow try writes straight into the head slot and a wide row overwrites it.
+inline bool place_row(const int32_t *row, const int32_t *base, bool base_counts, uint8_t kinds, uint8_t *head,
+                      uint8_t *free_slots)
+{
+    uint8_t h = *head;
+    if (*free_slots == 0) {
+        return false;
+    }
+    if (base_counts && kinds == 0) {
+        int16_t *slot = stream_slots[h];
+        const int32_t *v = row;
+        const int32_t *b = base;
+        uint8_t c = TSA_NUM_CHANNELS;
+        do {
+            int32_t change = *v++ - *b++;  // counts within the soft limits: no overflow
+            if ((uint32_t)(change + TSA_STREAM_NARROW_MAX_DELTA + 1) > 2u * TSA_STREAM_NARROW_MAX_DELTA + 1u) {
+                break;
+            }
+            *slot++ = (int16_t)change;
+        } while (--c);
+        if (c == 0) {
+            stream_kinds[h] = STREAM_ROW_NARROW;
+            *head = (uint8_t)(h + 1u);
+            *free_slots = (uint8_t)(*free_slots - 1u);
+            return true;
+        }
+    }
+    if (*free_slots < 2u) {
+        return false;
+    }
+    memcpy(stream_slots[h], row, 8);
+    stream_kinds[h] = kinds;
+    h = (uint8_t)(h + 1u);
+    memcpy(stream_slots[h], row + 2, 8);  // the ring may wrap between the halves
+    stream_kinds[h] = kinds;
+    *head = (uint8_t)(h + 1u);
+    *free_slots = (uint8_t)(*free_slots - 2u);
+    return true;
+}
+
+// The rows are written: remember the last as the next narrow base, publish them, switch the
+// channels in mask to STREAM and flag the clamped ones.
+inline void publish_rows(uint8_t head, uint8_t rows, uint8_t mask, uint8_t clamped, const int32_t *last,
+                         uint8_t kinds)
+{
+    memcpy(pushed_counts, last, sizeof(pushed_counts));  // the tick never reads these
+    pushed_kinds = kinds;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        stream_head = head;
+        stream_rows_queued = (uint8_t)(stream_rows_queued + rows);
+        note_effect_locked();
+        for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+            if (mask & (1u << c)) {
+                state[c].mode = TSA_SP_MODE_STREAM;
+                if (clamped & (1u << c)) {
+                    state[c].faults |= TSA_FAULT_SP_CLAMPED;
+                }
+            }
+        }
+    }
+}
+
+// What a column outside the mask holds: 0 turns, within the soft limits.
+inline int32_t unmasked_counts(const control::ChannelGains *g)
+{
+    return g->limit_max_key < 0 ? g->limit_max_counts : (g->limit_min_key > 0 ? g->limit_min_counts : 0);
+}
+}  // namespace
+
 tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NUM_CHANNELS], uint8_t kinds,
                          uint8_t slow_mask, StreamValueFn slow, uint8_t *bad_channel)
 {
@@ -624,30 +698,28 @@ tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NU
         *bad_channel = TSA_FIELD_MODEL_STAGED;  // an upload holds the ring's memory
         return TSA_ERR_STATE;
     }
-    // One pass in row order: each row's values into `row`, then into the free slots after the
-    // head (free until published: the tick does not read them), narrow (one slot of changes) when
-    // it and the row before hold counts in every column and no change exceeds int16, else wide
-    // (two slots). Rows that would not fit are still checked, so a bad value is reported before
-    // "no room", and nothing is appended either way (the narrow base is committed with the head).
-    // Few locals, one pointer per array: on the AVR a stack frame over 64 bytes costs a pointer
-    // adjustment per access.
+    // One pass in row order: each row's values into `row`, then into the ring (place_row). Rows
+    // that would not fit are still checked, so a bad value is reported before "no room", and
+    // nothing is appended either way (the narrow base is committed with the head). Few locals,
+    // one pointer per array: on the AVR a stack frame over 64 bytes costs a pointer adjustment
+    // per access.
     uint8_t free_slots = (uint8_t)stream_free();
     uint8_t head = stream_head;
     bool room = true;
     uint8_t clamped = 0;
-    int32_t row[TSA_NUM_CHANNELS];
-    int32_t base[TSA_NUM_CHANNELS];
-    memcpy(base, pushed_counts, sizeof(base));
+    int32_t frame_rows[2][TSA_NUM_CHANNELS];  // this row and the one before, alternating: no copy
+    const int32_t *base = pushed_counts;      // the row before: the last appended, then this frame's
     bool base_counts = pushed_kinds == 0;
     const float *src = values[0];
     for (uint8_t r = 0; r < rows; ++r) {
+        int32_t *row = frame_rows[r & 1u];
         int32_t *dst = row;
         const ChannelGains *g = gains;
         uint8_t column_kinds = kinds;
         for (uint8_t bit = 1; bit < (1u << TSA_NUM_CHANNELS);
              bit = (uint8_t)(bit << 1), ++g, ++src, ++dst, column_kinds = (uint8_t)(column_kinds >> 2)) {
-            if (!(mask & bit)) {  // a column not in the mask holds 0 turns, within the soft limits
-                *dst = g->limit_max_key < 0 ? g->limit_max_counts : (g->limit_min_key > 0 ? g->limit_min_counts : 0);
+            if (!(mask & bit)) {
+                *dst = unmasked_counts(g);
                 continue;
             }
             float t = *src;
@@ -681,55 +753,62 @@ tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NU
                 *dst = lrintf(t * g->cpr);
             }
         }
-        bool narrow = base_counts && kinds == 0;
-        for (uint8_t c = 0; narrow && c < TSA_NUM_CHANNELS; ++c) {
-            int32_t change = row[c] - base[c];  // counts within the soft limits: no overflow
-            narrow = change >= -TSA_STREAM_NARROW_MAX_DELTA - 1 && change <= TSA_STREAM_NARROW_MAX_DELTA;
-        }
-        uint8_t need = narrow ? 1u : 2u;
-        if (need > free_slots) {
-            room = false;
-        }
         if (room) {
-            free_slots = (uint8_t)(free_slots - need);
-            if (narrow) {
-                int16_t *slot = stream_slots[head];
-                for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-                    slot[c] = (int16_t)(row[c] - base[c]);
-                }
-                stream_kinds[head] = STREAM_ROW_NARROW;
-                head = (uint8_t)(head + 1u);
-            } else {
-                memcpy(stream_slots[head], row, 8);
-                stream_kinds[head] = kinds;
-                head = (uint8_t)(head + 1u);
-                memcpy(stream_slots[head], row + 2, 8);
-                stream_kinds[head] = kinds;
-                head = (uint8_t)(head + 1u);
-            }
+            room = place_row(row, base, base_counts, kinds, &head, &free_slots);
         }
-        memcpy(base, row, sizeof(base));
+        base = row;
         base_counts = kinds == 0;
     }
     if (!room) {
         return TSA_ERR_SIZE;
     }
-    memcpy(pushed_counts, base, sizeof(base));  // the tick never reads these
-    pushed_kinds = kinds;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
-    {
-        stream_head = head;  // publish after the rows are written
-        stream_rows_queued = (uint8_t)(stream_rows_queued + rows);
-        note_effect_locked();
-        for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-            if (mask & (1u << c)) {
-                state[c].mode = TSA_SP_MODE_STREAM;
-                if (clamped & (1u << c)) {
-                    state[c].faults |= TSA_FAULT_SP_CLAMPED;
-                }
-            }
-        }
+    publish_rows(head, rows, mask, clamped, base, kinds);
+    return TSA_OK;
+}
+
+tsa_status_t stream_push_counts(uint8_t mask, uint8_t rows, const int32_t first[TSA_NUM_CHANNELS],
+                                const int16_t change[][TSA_NUM_CHANNELS])
+{
+    if (stream_lent) {
+        return TSA_ERR_STATE;
     }
+    uint8_t free_slots = (uint8_t)stream_free();
+    uint8_t head = stream_head;
+    uint8_t clamped = 0;
+    int32_t frame_rows[2][TSA_NUM_CHANNELS];
+    int32_t sent[TSA_NUM_CHANNELS];  // the host's row before clamping: the changes count from it
+    memcpy(sent, first, sizeof(sent));
+    const int32_t *base = pushed_counts;
+    bool base_counts = pushed_kinds == 0;
+    const int16_t *next = change[0];
+    for (uint8_t r = 0; r < rows; ++r) {
+        int32_t *row = frame_rows[r & 1u];
+        int32_t *dst = row;
+        const ChannelGains *g = gains;
+        int32_t *v = sent;
+        for (uint8_t bit = 1; bit < (1u << TSA_NUM_CHANNELS); bit = (uint8_t)(bit << 1), ++g, ++v, ++dst) {
+            if (r != 0) {
+                *v += *next++;
+            }
+            int32_t counts = *v;
+            if (!(mask & bit)) {
+                counts = unmasked_counts(g);
+            } else if (counts > g->limit_max_counts) {
+                counts = g->limit_max_counts;
+                clamped |= bit;
+            } else if (counts < g->limit_min_counts) {
+                counts = g->limit_min_counts;
+                clamped |= bit;
+            }
+            *dst = counts;
+        }
+        if (!place_row(row, base, base_counts, 0, &head, &free_slots)) {
+            return TSA_ERR_SIZE;
+        }
+        base = row;
+        base_counts = true;
+    }
+    publish_rows(head, rows, mask, clamped, base, 0);
     return TSA_OK;
 }
 

@@ -5,6 +5,7 @@
 #include <avr/sleep.h>
 #include <avr/wdt.h>
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 #include <util/atomic.h>
 
@@ -63,7 +64,32 @@ struct ExecutedLog {
 };
 
 tsa_frame_decoder_t decoder;
-tsa_frame_t frame;
+// The decoded frame and the command its payload holds, in one place: handlers read the payload
+// in place through `cmd` (union type punning, which GCC defines) instead of a copy of up to 96
+// bytes per frame (~500 cycles; at 1 kHz streaming ~100 a tick) into a second buffer.
+union Received {
+    tsa_frame_t frame;
+    struct {
+        uint8_t header[offsetof(tsa_frame_t, payload)];
+        union {
+            tsa_msg_set_params_t set_params;
+            tsa_msg_get_params_t get_params;
+            tsa_msg_save_params_t save_params;
+            tsa_msg_set_setpoint_t set_setpoint;
+            tsa_msg_stream_setpoints_t stream;
+            tsa_msg_stream_counts_t stream_counts;
+            tsa_msg_clear_faults_t clear_faults;
+            tsa_msg_set_telemetry_t set_telemetry;
+            tsa_msg_zero_encoders_t zero_encoders;
+            tsa_msg_model_chunk_t model_chunk;
+            tsa_msg_model_commit_t model_commit;
+        } cmd;
+    } view;
+};
+static_assert(sizeof(((Received *)0)->view.cmd) <= sizeof(((tsa_frame_t *)0)->payload), "commands fit a payload");
+Received received;
+tsa_frame_t &frame = received.frame;
+auto &cmd = received.view.cmd;
 ReplySlot replies[TSA_LINK_REPLY_CACHE];  // 2 W - 1: a re-send is recognised whatever ran since
 ExecutedLog executed_log;
 uint32_t commands_executed;  // commands run (each once): the host's count of commands sent checks it
@@ -84,19 +110,6 @@ uint8_t param_source;
 uint32_t loop_count;
 uint16_t frame_crc;  // CRC of the command frame being handled
 
-// Scratch for command payloads (aligned copies of the frame bytes).
-union {
-    tsa_msg_set_params_t set_params;
-    tsa_msg_get_params_t get_params;
-    tsa_msg_save_params_t save_params;
-    tsa_msg_set_setpoint_t set_setpoint;
-    tsa_msg_stream_setpoints_t stream;
-    tsa_msg_clear_faults_t clear_faults;
-    tsa_msg_set_telemetry_t set_telemetry;
-    tsa_msg_zero_encoders_t zero_encoders;
-    tsa_msg_model_chunk_t model_chunk;
-    tsa_msg_model_commit_t model_commit;
-} cmd;
 union {
     tsa_msg_ack_t ack;
     tsa_msg_nak_t nak;
@@ -297,23 +310,53 @@ tsa_status_t stream_value(uint8_t c, float value, float *out)
     return to_turns(c, value, out);
 }
 
-void cmd_stream()
+// Exactly-once, in order, whatever the link reorders: append only at the next row; a frame
+// whose rows were all appended already (its reply lost, then re-sent as a new command) is
+// acknowledged again; anything else (a gap, a partial overlap) names the row expected. true:
+// append these rows (no reply sent yet).
+bool stream_rows_are_next(uint16_t first_row, uint8_t rows, uint8_t max_rows)
 {
-    const tsa_msg_stream_setpoints_t &m = cmd.stream;
-    if (m.rows == 0 || m.rows > TSA_STREAM_MAX_TICKS) {
+    if (rows == 0 || rows > max_rows) {
         nak(TSA_ERR_SIZE);
-        return;
+        return false;
     }
-    // Exactly-once, in order, whatever the link reorders: append only at the next row; a frame
-    // whose rows were all appended already (its reply lost, then re-sent as a new command) is
-    // acknowledged again; anything else (a gap, a partial overlap) names the row expected.
-    uint16_t behind = (uint16_t)(stream_next_row - m.first_row);
+    uint16_t behind = (uint16_t)(stream_next_row - first_row);
     if (behind != 0) {
-        if (behind >= m.rows && behind <= 0x8000u) {
+        if (behind >= rows && behind <= 0x8000u) {
             ack();
         } else {
             nak(TSA_ERR_SEQUENCE);
         }
+        return false;
+    }
+    return true;
+}
+
+void cmd_stream_counts()
+{
+    const tsa_msg_stream_counts_t &m = cmd.stream_counts;
+    if (!stream_rows_are_next(m.first_row, m.rows, TSA_STREAM_COUNTS_MAX_ROWS)) {
+        return;
+    }
+    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+        if ((m.mask & (1u << c)) && params_channel[c].setpoint_space != TSA_SPACE_TURNS) {
+            nak(TSA_ERR_STATE, c);  // counts are turns-space setpoints: STREAM_SETPOINTS for the others
+            return;
+        }
+    }
+    tsa_status_t st = control::stream_push_counts(m.mask, m.rows, m.first, m.change);
+    if (st != TSA_OK) {
+        nak((uint8_t)st, st == TSA_ERR_STATE ? TSA_FIELD_MODEL_STAGED : TSA_NO_FIELD);
+        return;
+    }
+    stream_next_row = (uint16_t)(stream_next_row + m.rows);
+    ack();
+}
+
+void cmd_stream()
+{
+    const tsa_msg_stream_setpoints_t &m = cmd.stream;
+    if (!stream_rows_are_next(m.first_row, m.rows, TSA_STREAM_MAX_TICKS)) {
         return;
     }
     // Model-space columns keep the desired value (checked against the model now, converted by it
@@ -433,6 +476,7 @@ int16_t command_size(uint8_t type)
     case TSA_MSG_ID_SAVE_PARAMS: return sizeof(tsa_msg_save_params_t);
     case TSA_MSG_ID_SET_SETPOINT: return sizeof(tsa_msg_set_setpoint_t);
     case TSA_MSG_ID_STREAM_SETPOINTS: return sizeof(tsa_msg_stream_setpoints_t);
+    case TSA_MSG_ID_STREAM_COUNTS: return sizeof(tsa_msg_stream_counts_t);
     case TSA_MSG_ID_CLEAR_FAULTS: return sizeof(tsa_msg_clear_faults_t);
     case TSA_MSG_ID_SET_TELEMETRY: return sizeof(tsa_msg_set_telemetry_t);
     case TSA_MSG_ID_ZERO_ENCODERS: return sizeof(tsa_msg_zero_encoders_t);
@@ -521,8 +565,9 @@ void handle_frame()
             note_run(frame.seq, frame_crc);
         }
     }
-    memcpy(&cmd, frame.payload, frame.len);
     switch (frame.type) {
+    case TSA_MSG_ID_STREAM_SETPOINTS: cmd_stream(); break;
+    case TSA_MSG_ID_STREAM_COUNTS: cmd_stream_counts(); break;
     case TSA_MSG_ID_GET_STATUS: cmd_status(); break;
     case TSA_MSG_ID_SET_PARAMS: cmd_set_params(); break;
     case TSA_MSG_ID_GET_PARAMS: cmd_get_params(); break;
@@ -539,7 +584,6 @@ void handle_frame()
         ack();
         break;
     case TSA_MSG_ID_SET_SETPOINT: cmd_set_setpoint(); break;
-    case TSA_MSG_ID_STREAM_SETPOINTS: cmd_stream(); break;
     case TSA_MSG_ID_CLEAR_FAULTS:
         control::clear_faults(cmd.clear_faults.mask);
         ack();

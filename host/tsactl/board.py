@@ -526,17 +526,9 @@ class Board:
         for j, ch in enumerate(traj.channels):
             full[:, ch - 1] = rows[:, j]
         capacity = int(self.hello["stream_capacity"])  # 8-byte slots
-        max_rows = p.STREAM_MAX_TICKS
-        # Slots each row takes (tsa/messages.h, TSA_STREAM_NARROW_MAX_DELTA): one when the device
-        # can store it narrow for sure, else two. Only this host's own rows are the base (the
-        # first row's is not known), and the margin below int16 covers rounding.
-        turns_only = all(self._space(ch) == "motor_rev" for ch in traj.channels)
-        cpr = np.asarray(self.tlm.counts_per_rev, dtype=float)
-        change = np.abs(np.diff(full, axis=0)) * cpr if full.shape[0] > 1 else np.zeros((0, p.NUM_CHANNELS))
-        narrow = np.concatenate([[False], (change.max(axis=1, initial=0.0) < 0.9 * int(lib.TSA_STREAM_NARROW_MAX_DELTA))
-                                 & turns_only])
-        slot_cost = np.where(narrow, 1, 2)
-        cum_slots = np.concatenate([[0], np.cumsum(slot_cost)])  # slots of rows [0, i)
+        plan = _stream_plan(full, self.tlm.counts_per_rev,
+                            all(self._space(ch) == "motor_rev" for ch in traj.channels))
+        max_rows, cum_slots = plan.max_rows, plan.cum_slots
         self.stream_first_tick = None  # device tick of the first push, once acknowledged
         st0 = self.status()  # also a fresh free-slot report
         underruns0 = int(st0["underruns"])
@@ -548,7 +540,6 @@ class Board:
         t0 = time.monotonic()
         last_poll = 0.0
         interrupted = False
-        stream_id = p.msg_id("stream_setpoints")
         n = full.shape[0]
 
         def settle(cmd: Any, index: int, start: int, timeout: float | None) -> None:
@@ -595,9 +586,10 @@ class Board:
             slots_in_flight = sum(entry[1] for entry in in_flight)
             free = self.stream_free_estimate(capacity, slots_in_flight)
             fits = int(np.searchsorted(cum_slots, cum_slots[sent] + free, side="right")) - 1 - sent  # rows in `free` slots
-            k = min(max_rows, fits, n - sent)
+            whole = plan.frame_rows(sent)  # a full frame from row `sent`
+            k = min(whole, fits)
             queued = capacity - free - slots_in_flight  # slots the device still has to play
-            if k < min(max_rows, n - sent) and (in_flight or queued > capacity // 4):
+            if k < whole and (in_flight or queued > capacity // 4):
                 if in_flight:
                     in_flight[0][0].wait(0.002)
                 else:
@@ -611,11 +603,9 @@ class Board:
                 else:
                     time.sleep(0.0005)
                 continue
-            chunk = np.zeros((max_rows, p.NUM_CHANNELS))
-            chunk[:k] = full[sent:sent + k]
             self._last_cmd = time.monotonic()
-            cmd = self.link.submit(stream_id, p.pack("stream_setpoints", rows=k, mask=mask,
-                                                     first_row=(base_row + sent) & 0xFFFF, value=chunk.tolist()))
+            msg, payload = plan.frame(sent, k, mask, (base_row + sent) & 0xFFFF)
+            cmd = self.link.submit(msg, payload)
             in_flight.append((cmd, int(cum_slots[sent + k] - cum_slots[sent]), commands, sent))
             sent += k
             commands += 1
@@ -695,6 +685,59 @@ class Board:
 
     def _space(self, ch: int) -> str:
         return SPACE_NAMES.get(int(self.get_params("channel", ch)["setpoint_space"]), "?")
+
+
+@dataclass
+class _StreamPlan:
+    """How Board.stream cuts rows into frames, and the ring slots each row takes.
+
+    Turns-space channels only: STREAM_COUNTS (10 rows a frame, encoder counts: the first row,
+    then int16 changes; a change beyond int16 starts a new frame). Else STREAM_SETPOINTS (5 rows,
+    floats in each channel's space). ``cum_slots[i]``: slots of rows [0, i), counting a row as
+    one only when the device surely stores it narrow (tsa/messages.h, TSA_STREAM_NARROW_MAX_DELTA:
+    counts, and a change from the row before within int16; clamping to the soft limits only
+    shrinks changes) and as two otherwise, the first row included (its base is not known)."""
+
+    values: np.ndarray             # (n, 4): turns (or the channels' spaces)
+    counts: np.ndarray | None      # (n, 4) int64 for STREAM_COUNTS
+    follows: np.ndarray            # (n,) bool: row i may follow row i - 1 in a STREAM_COUNTS frame
+    cum_slots: np.ndarray
+    max_rows: int
+
+    def frame_rows(self, start: int) -> int:
+        """Rows of a full frame from row ``start``."""
+        k = min(self.max_rows, self.values.shape[0] - start)
+        if self.counts is not None and k > 1:
+            breaks = np.flatnonzero(~self.follows[start + 1 : start + k])
+            if breaks.size:
+                k = int(breaks[0]) + 1
+        return k
+
+    def frame(self, start: int, k: int, mask: int, first_row: int) -> tuple[int, bytes]:
+        """(message id, payload) of the frame of rows [start, start + k)."""
+        if self.counts is None:
+            chunk = np.zeros((self.max_rows, p.NUM_CHANNELS))
+            chunk[:k] = self.values[start : start + k]
+            return p.msg_id("stream_setpoints"), p.pack("stream_setpoints", rows=k, mask=mask, first_row=first_row,
+                                                        value=chunk.tolist())
+        change = np.zeros((self.max_rows - 1, p.NUM_CHANNELS), dtype=np.int64)
+        change[: k - 1] = np.diff(self.counts[start : start + k], axis=0)
+        return p.msg_id("stream_counts"), p.pack("stream_counts", rows=k, mask=mask, first_row=first_row,
+                                                 first=self.counts[start].tolist(), change=change.tolist())
+
+
+def _stream_plan(full: np.ndarray, counts_per_rev: Any, turns_only: bool) -> _StreamPlan:
+    n = full.shape[0]
+    limit = int(lib.TSA_STREAM_NARROW_MAX_DELTA)
+    if turns_only:
+        counts = np.rint(full * np.asarray(counts_per_rev, dtype=float)[None, :]).astype(np.int64)
+        step = np.abs(np.diff(counts, axis=0)).max(axis=1, initial=0) if n > 1 else np.zeros(0, np.int64)
+        follows = np.concatenate([[False], step <= limit])
+        max_rows = int(lib.TSA_STREAM_COUNTS_MAX_ROWS)
+    else:
+        counts, follows, max_rows = None, np.zeros(n, bool), p.STREAM_MAX_TICKS
+    cum_slots = np.concatenate([[0], np.cumsum(np.where(follows, 1, 2))])
+    return _StreamPlan(full, counts, follows, cum_slots, max_rows)
 
 
 def preisach_model_bytes(model: Any) -> bytes:

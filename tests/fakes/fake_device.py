@@ -26,7 +26,7 @@ from typing import Any
 from tsactl import protocol as p
 from tsactl import telemetry
 
-CAPACITY = 63
+CAPACITY = 63  # ring slots; the double takes one per row (the firmware: one or two)
 QUERIES = frozenset({"get_status", "get_params", "get_diag", "get_models"})
 
 
@@ -213,7 +213,7 @@ class FakeDevice:
             if name == "get_status":
                 self._reply(f.seq, f.type, "status", dict(tick=self.tick, boot_counter=self.boot_counter,
                                                           stream_free=CAPACITY - len(self.ring), underruns=self.underruns,
-                                                          stream_next_row=self.next_row,
+                                                          stream_next_row=self.next_row, stream_rows=len(self.ring),
                                                           duplicates=self.duplicates, setpoint_turns=self.hold_values,
                                                           commands_executed=self.commands_executed,
                                                           stale_frames=self.stale_frames))
@@ -241,9 +241,10 @@ class FakeDevice:
                         self.hold_values[c] = fields["value"][c]
                 self.streaming = False
                 self._ack(f.seq, f.type)
-            elif name == "stream_setpoints":
+            elif name in ("stream_setpoints", "stream_counts"):
                 rows = fields["rows"]
-                if not 1 <= rows <= p.STREAM_MAX_TICKS or rows > CAPACITY - len(self.ring):
+                most = p.STREAM_MAX_TICKS if name == "stream_setpoints" else int(p.lib.TSA_STREAM_COUNTS_MAX_ROWS)
+                if not 1 <= rows <= most or rows > CAPACITY - len(self.ring):
                     self._nak(f.seq, f.type, p.lib.TSA_ERR_SIZE)
                     return
                 behind = (self.next_row - fields["first_row"]) & 0xFFFF
@@ -253,7 +254,15 @@ class FakeDevice:
                     else:
                         self._nak(f.seq, f.type, p.lib.TSA_ERR_SEQUENCE)
                     return
-                self.ring.extend(list(r) for r in fields["value"][:rows])
+                if name == "stream_setpoints":
+                    self.ring.extend(list(r) for r in fields["value"][:rows])
+                else:  # counts: the first row, then changes; turns by each channel's counts_per_rev
+                    cpr = [float(ch["counts_per_rev"]) for ch in self.params_channel]
+                    counts = list(fields["first"])
+                    for r in range(rows):
+                        if r:
+                            counts = [a + b for a, b in zip(counts, fields["change"][r - 1])]
+                        self.ring.append([x / c for x, c in zip(counts, cpr)])
                 self.next_row = (self.next_row + rows) & 0xFFFF
                 self.streaming = True
                 self._ack(f.seq, f.type)

@@ -33,6 +33,7 @@ extern "C" {
  * this many counts; otherwise two (four int32: counts, or the float bits of a model-space value).
  * HELLO stream_capacity, ACK / NAK free_slots and STATUS stream_free count slots. */
 #define TSA_STREAM_NARROW_MAX_DELTA 32767
+#define TSA_STREAM_COUNTS_MAX_ROWS 10 /* rows per STREAM_COUNTS frame */
 #define TSA_PARAM_MAX_BYTES 88   /* largest parameter block carried by SET_PARAMS / PARAMS */
 #define TSA_LINK_WINDOW 4        /* commands the host may have in flight without a reply */
 #define TSA_LINK_REPLY_CACHE 7   /* replies the device keeps for re-sends: 2 W - 1 makes W exactly-once */
@@ -59,6 +60,8 @@ extern "C" {
 #define TSA_MSG_ID_MODEL_CHUNK 0x0F     /* -> ACK; bytes into the model staging area (docs/protocol.md) */
 #define TSA_MSG_ID_MODEL_COMMIT 0x10    /* -> ACK, or NAK (error, field = TSA_MODEL_CHECK_*); old model kept on NAK */
 #define TSA_MSG_ID_GET_MODELS 0x11      /* -> MODELS: sensors and model spaces in full precision */
+#define TSA_MSG_ID_STREAM_COUNTS 0x12   /* -> ACK (free_slots, next_row); STREAM_SETPOINTS for turns-space
+                                         * channels in encoder counts, 10 rows a frame: same row index rules */
 
 /* ---- device -> host ---- */
 #define TSA_MSG_ID_ACK 0x80
@@ -216,6 +219,17 @@ typedef struct {
     uint16_t first_row; /* running index (mod 65536) of value[0]: must equal the device's next_row */
     float value[5][4]; /* [TSA_STREAM_MAX_TICKS][TSA_NUM_CHANNELS], channel's setpoint space */
 } tsa_msg_stream_setpoints_t;
+
+/* The compact stream of turns-space channels (protocol 5): the host converts turns to counts
+ * (its counts_per_rev), the device stores the rows as they come (clamped to the soft limits).
+ * 10 rows in 92 bytes where STREAM_SETPOINTS carries 5 in 84, and no float work on the device. */
+typedef struct {
+    uint8_t rows;      /* rows used, 1..TSA_STREAM_COUNTS_MAX_ROWS */
+    uint8_t mask;      /* channels that switch to STREAM and take their column; all in TURNS space */
+    uint16_t first_row; /* running index (mod 65536) of the first row: must equal the device's next_row */
+    int32_t first[4];  /* the first row, encoder counts per channel */
+    int16_t change[9][4]; /* [TSA_STREAM_COUNTS_MAX_ROWS - 1]: each further row minus the one before, counts */
+} tsa_msg_stream_counts_t;
 
 typedef struct {
     uint8_t mask;      /* channels whose faults are cleared (lease/estop clear globally) */
