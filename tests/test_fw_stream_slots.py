@@ -13,8 +13,10 @@ import math
 import numpy as np
 import pytest
 
-from fwutil import FW_ELF, FwLink, Nak, require_sim
+from tsactl import protocol as p
 from tsactl.sim import SimulatedBoard
+
+from fwutil import FW_ELF, FwLink, Nak, require_sim
 
 pytestmark = pytest.mark.sim
 CPR = 2500
@@ -177,3 +179,71 @@ def test_the_ring_holds_255_narrow_rows_and_wraps_without_a_change_lost() -> Non
         link.close()
     # refused: the frame's 5 slots did not fit; every queued row holds one slot
     assert capacity == 255 and full_free < 5 and full["stream_free"] == capacity - int(full["stream_rows"])
+
+
+# ---- STREAM_COUNTS: turns-space rows in counts, 10 a frame ----
+
+def _push_counts(link: FwLink, counts: np.ndarray, first: int, mask: int = 0xF) -> dict:
+    """One STREAM_COUNTS frame of up to 10 rows (the first row, then int16 changes)."""
+    change = np.zeros((9, 4), np.int64)
+    change[: len(counts) - 1] = np.diff(counts, axis=0)
+    return link.call("stream_counts", rows=len(counts), mask=mask, first_row=first, first=counts[0].tolist(),
+                     change=change.tolist())
+
+
+def test_stream_counts_rows_play_exactly_clamped_to_the_limits_with_the_row_index_rules() -> None:
+    require_sim()
+    rng = np.random.default_rng(9)
+    limit = int(LIMIT_REV * CPR)
+    # 60 rows in 6 frames: a random walk, a frame whose first row jumps by 20 rev (a wide row),
+    # and a stretch pushed past the soft limit (stored clamped, flagged)
+    walk = np.cumsum(rng.integers(-300, 300, size=(60, 4)), axis=0) + np.array([1000, -2000, 3000, 0])
+    walk[30:] += 50_000
+    walk[45:50, 0] = limit + 1000 + np.arange(5) * 10
+    with SimulatedBoard(elf=FW_ELF) as board:
+        link = _link(board)
+        capacity = link.call("ping")["stream_capacity"]
+        link.telemetry.clear()
+        acks = [_push_counts(link, walk[i : i + 10], i) for i in range(0, 60, 10)]
+        again = _push_counts(link, walk[50:60], 50)  # a re-send of the last frame: ACKed, not appended
+        with pytest.raises(Nak) as gap:
+            _push_counts(link, walk[:10], 70)
+        st = link.status()
+        _wait_played(link, 60)
+        clamped = link.status()["faults"][0]
+        link.close()
+    want = np.minimum(np.maximum(walk, -limit), limit)
+    got = _played_counts(link)
+    start = int(np.where(np.all(got == want[0], axis=1))[0][0])
+    assert np.array_equal(got[start : start + 60], want)
+    assert np.all(got[start + 60 :] == want[-1])  # then only the hold: the re-send was not played again
+    assert again["next_row"] == 60 and gap.value.error == "TSA_ERR_SEQUENCE" and gap.value.fields["next_row"] == 60
+    assert clamped & p.FAULT_BITS["sp_clamped"]
+    # slots: one a row but the first (a change from the boot base of 0 within int16: narrow too)
+    # and row 30 (+20 rev from row 29: wide); the snapshot tells how many rows are still queued
+    costs = _slot_costs(want, np.zeros(4, np.int64))
+    assert costs[30] == 2 and costs.sum() == 61
+    assert st["stream_free"] == capacity - int(costs[60 - int(st["stream_rows"]) :].sum())
+    assert all(a["next_row"] == 10 * (i + 1) for i, a in enumerate(acks))
+
+
+def test_stream_counts_refuses_a_channel_outside_the_turns_space_and_a_frame_without_room() -> None:
+    require_sim()
+    with SimulatedBoard(elf=FW_ELF) as board:
+        link = _link(board)
+        link.set_params("channel", {"setpoint_space": p.SETPOINT_SPACES["contraction"]}, channel=2)
+        rows = np.tile(np.array([[100, 200, 300, 400]]), (10, 1))
+        with pytest.raises(Nak) as space:
+            _push_counts(link, rows, 0)
+        _push_counts(link, rows, 0, mask=0xB)  # without channel 3: taken
+        first = 10
+        with pytest.raises(Nak) as full:
+            while True:
+                _push_counts(link, rows, first, mask=0xB)
+                first += 10
+                assert first <= 400, "the ring never filled"
+        st = link.status()
+        link.close()
+    assert (space.value.error, space.value.field_index) == ("TSA_ERR_STATE", 2)
+    assert full.value.error == "TSA_ERR_SIZE" and full.value.fields["next_row"] == first
+    assert full.value.fields["free_slots"] < 10 and st["stream_next_row"] == first
