@@ -258,7 +258,8 @@ def stalled_steps(board: SimulatedBoard, tmp_path: Path, tick_us: int) -> tuple[
 def test_a_stalled_host_underruns_an_unpaced_board_and_the_command_says_so(tmp_path):
     """Unpaced (no cap, no host lead: the simulator runs on while the host is stopped) the ring
     runs dry: the command prints its JSON with the count, then exits 1 naming the run. The 2 s
-    stop is longer than the 127-row ring's 1.02 s at the 8 ms tick at any simulator speed above 0.51x."""
+    stop is longer than the ring's 255 rows (2.04 s at the 8 ms tick) at any simulator speed above
+    1.02x; unthrottled, the simulator runs 5-7x at this tick."""
     with scripted_board(speed=0, host_lead_s=0, elf=ELF, channel_plants={3: "tcs"}, truth=False) as board:
         code, out, err = stalled_steps(board, tmp_path, 8000)
     assert code == 1, err

@@ -56,9 +56,22 @@ def _check_accounting(link: FwLink, capacity: int, costs: np.ndarray) -> None:
     assert st["stream_free"] == capacity - int(costs[len(costs) - queued :].sum())
 
 
-def _wait_played(link: FwLink, rows: int) -> None:
-    link.wait_sim(rows * TICK_US * 1e-6 + 0.3)
+def wait_played(link: FwLink, rows: int, tick_us: int = TICK_US) -> None:
+    """Until the ring has drained (the unthrottled simulator may have outrun the host between
+    frames: then the ring ran dry for a while and the rows play later), plus a few ticks."""
+    link.wait_sim(rows * tick_us * 1e-6)
+    for _ in range(200):
+        if link.status()["stream_rows"] == 0:
+            break
+        link.wait_sim(0.1)
     assert link.status()["stream_rows"] == 0
+    link.wait_sim(4 * tick_us * 1e-6)
+
+
+def _runs(a: np.ndarray) -> np.ndarray:
+    """Rows with consecutive repeats dropped: an underrun tick repeats the row before (hold)."""
+    keep = np.concatenate([[True], np.any(a[1:] != a[:-1], axis=1)]) if len(a) else np.zeros(0, bool)
+    return a[keep]
 
 
 def _played_counts(link: FwLink) -> np.ndarray:
@@ -66,8 +79,9 @@ def _played_counts(link: FwLink) -> np.ndarray:
 
 
 def _check_played(link: FwLink, rows: np.ndarray) -> None:
-    """Telemetry since it was last cleared holds ``rows`` played one a tick, from their first."""
-    want, got = _counts(rows), _played_counts(link)
+    """Telemetry since it was last cleared holds ``rows`` played in order with exactly their counts,
+    from their first (repeats dropped on both sides: a hold between frames repeats a row)."""
+    want, got = _runs(_counts(rows)), _runs(_played_counts(link))
     start = int(np.where(np.all(got == want[0], axis=1))[0][0])
     assert np.array_equal(got[start : start + len(want)], want)
 
@@ -92,7 +106,7 @@ def test_narrow_and_wide_rows_take_the_slots_the_rule_says_and_play_exactly() ->
         link.telemetry.clear()
         _push(link, rows, 0)
         _check_accounting(link, capacity, costs)
-        _wait_played(link, 60)
+        wait_played(link, 60)
         _check_played(link, rows)
         link.close()
 
@@ -128,7 +142,7 @@ def test_refused_frames_leave_the_base_and_the_ring_as_they_were() -> None:
         bad[4, 2] = math.nan
         with pytest.raises(Nak) as nan:
             _push(link, bad, first)
-        _wait_played(link, first)
+        wait_played(link, first)
         _check_played(link, np.vstack(sent))
         link.telemetry.clear()
         # Now narrow rows, whose changes must count from the last row *appended* (row first - 1),
@@ -138,7 +152,7 @@ def test_refused_frames_leave_the_base_and_the_ring_as_they_were() -> None:
         _push(link, ramp, first)
         costs_ramp = _slot_costs(_counts(ramp), _counts(sent[-1])[-1])
         st = link.status()
-        _wait_played(link, 20)
+        wait_played(link, 20)
         _check_played(link, ramp)
         link.close()
     assert nan.value.error == "TSA_ERR_NAN" and nan.value.field_index == 2
@@ -168,13 +182,13 @@ def test_the_ring_holds_255_narrow_rows_and_wraps_without_a_change_lost() -> Non
             sent.append(r)
             first += 5
             assert first <= 400, "the ring never filled"
-        _wait_played(link, first)
+        wait_played(link, first)
         _check_played(link, np.vstack(sent))
         link.telemetry.clear()
         # past the wrap: a ramp, every row narrow, each change counted once
         ramp = 1.0 + 0.004 * np.arange(1, 101)[:, None] * np.array([[1.0, -1.0, 2.0, 0.5]]) + np.array([[0, 1, -4, -0.5]])
         _push(link, ramp, first)
-        _wait_played(link, 100)
+        wait_played(link, 100)
         _check_played(link, ramp)
         link.close()
     # refused: the frame's 5 slots did not fit; every queued row holds one slot
@@ -209,14 +223,14 @@ def test_stream_counts_rows_play_exactly_clamped_to_the_limits_with_the_row_inde
         with pytest.raises(Nak) as gap:
             _push_counts(link, walk[:10], 70)
         st = link.status()
-        _wait_played(link, 60)
+        wait_played(link, 60)
         clamped = link.status()["faults"][0]
         link.close()
     want = np.minimum(np.maximum(walk, -limit), limit)
-    got = _played_counts(link)
+    got = _runs(_played_counts(link))
     start = int(np.where(np.all(got == want[0], axis=1))[0][0])
-    assert np.array_equal(got[start : start + 60], want)
-    assert np.all(got[start + 60 :] == want[-1])  # then only the hold: the re-send was not played again
+    assert np.array_equal(got[start : start + 60], _runs(want))
+    assert len(got) == start + 60  # then only the hold: the re-send was not played again
     assert again["next_row"] == 60 and gap.value.error == "TSA_ERR_SEQUENCE" and gap.value.fields["next_row"] == 60
     assert clamped & p.FAULT_BITS["sp_clamped"]
     # slots: one a row but the first (a change from the boot base of 0 within int16: narrow too)

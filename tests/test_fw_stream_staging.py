@@ -24,6 +24,7 @@ from tsactl.trajectory import Trajectory
 from fwutil import FW_ELF, FwLink, Nak, require_sim
 from test_fw_models import tcs_lut, upload
 from test_fw_sensors import get_models
+from test_fw_stream_slots import wait_played
 
 pytestmark = pytest.mark.sim
 TCS = 3
@@ -50,8 +51,9 @@ def _played(link: FwLink, first: int, rows: int) -> None:
     """Every row sent was played, in order, with its value: the telemetry setpoints of channels
     1-3 over the stream run through exactly the ramp's rows (in counts, as the device rounds)."""
     want = np.rint(np.array(_ramp(first, rows), np.float32)[:, :3] * np.float32(CPR))  # lrintf(t * cpr) in float32
-    got = np.array([t["setpoint_turns"][:3] for t in link.telemetry]) * CPR
-    got = np.rint(got)
+    got = np.rint(np.array([t["setpoint_turns"][:3] for t in link.telemetry]) * CPR)
+    # an underrun tick (the unthrottled simulator outran the host between frames) repeats a row
+    got = got[np.concatenate([[True], np.any(got[1:] != got[:-1], axis=1)])]
     # the rows appear as one run (each for one tick) somewhere in the telemetry
     starts = np.where(np.all(got == want[0], axis=1))[0]
     assert starts.size, "the first streamed row never played"
@@ -69,7 +71,7 @@ def test_upload_behind_queued_rows_is_refused_and_the_rows_still_play() -> None:
         with pytest.raises(Nak) as refused:
             link.call("model_chunk", offset=0, len=80, data=lut[:80])
         free_after_refusal = link.status()["stream_free"]
-        link.wait_sim(100 * TICK_US * 1e-6 + 0.2)
+        wait_played(link, 100, TICK_US)
         assert link.status()["stream_free"] == capacity  # drained
         _played(link, 0, 100)
         # drained: the upload is taken; a stream meanwhile is refused, nothing appended
@@ -81,7 +83,7 @@ def test_upload_behind_queued_rows_is_refused_and_the_rows_still_play() -> None:
         upload(link, int(lib.TSA_MODEL_KIND_TCS_LUT), TCS, lut)  # the whole table, committed
         models = get_models(link)
         _stream(link, 100, 60)
-        link.wait_sim(60 * TICK_US * 1e-6 + 0.2)
+        wait_played(link, 60, TICK_US)
         _played(link, 100, 60)
         link.close()
     assert (refused.value.error, refused.value.field_index) == ("TSA_ERR_STATE", lib.TSA_MODEL_CHECK_STREAMING)
@@ -104,7 +106,7 @@ def test_ping_discards_an_uncommitted_upload() -> None:
         link.call("ping")  # a new session
         link.telemetry.clear()
         _stream(link, 0, 40)
-        link.wait_sim(40 * TICK_US * 1e-6 + 0.2)
+        wait_played(link, 40, TICK_US)
         _played(link, 0, 40)
         with pytest.raises(Nak) as gone:
             link.call("model_commit", kind=int(lib.TSA_MODEL_KIND_TCS_LUT), channel=TCS, size=len(lut))

@@ -521,13 +521,16 @@ def scripted_speed(tick_period_s: float = DEFAULT_TICK_PERIOD_S) -> float:
 
 
 def scripted_host_lead_s(tick_period_s: float = DEFAULT_TICK_PERIOD_S) -> float:
-    """The host lead of a scripted run: one STREAM_SETPOINTS frame's rows of simulated time (5
-    ticks, 40 ms at 8 ms). A streaming host sends a frame each time that many rows are free, so
-    the simulator pauses only when the host is late; a longer lead let a host that kept talking
-    but sent its rows late underrun (docs/cli.md)."""
-    from tsactl.protocol import STREAM_MAX_TICKS  # noqa: PLC0415 - cffi, only when a board starts
+    """The host lead of a scripted run: two STREAM_COUNTS frames' rows of simulated time (20
+    ticks, 160 ms at 8 ms). A streaming host sends a frame each time that many slots are free (10
+    rows of a turns stream), so the simulator pauses only when the host is late. With one
+    STREAM_SETPOINTS frame's 5 ticks (the lead before protocol 5) every 10-row frame came late: the
+    simulator paused each time until the host's keep-alive, and the finger end-to-end run took
+    290 s instead of ~60. A longer lead is safe now the ring holds 255 rows (2 s at 8 ms); with the
+    63-row ring, a host that kept talking but sent its rows late could underrun."""
+    from tsactl._tsa_c import lib  # noqa: PLC0415 - cffi, only when a board starts
 
-    return STREAM_MAX_TICKS * _check_tick(tick_period_s)
+    return 2 * int(lib.TSA_STREAM_COUNTS_MAX_ROWS) * _check_tick(tick_period_s)
 
 
 def scripted_board(*, speed: float | None = None, tick_period_s: float = DEFAULT_TICK_PERIOD_S,

@@ -1,0 +1,58 @@
+"""How Board.stream cuts a trajectory into frames and counts ring slots (tsactl.board._stream_plan),
+against the rule written out here: turns-space rows go as STREAM_COUNTS, 10 a frame, a change beyond
+int16 starting a new frame; a row costs one slot only when it surely is narrow on the device (a
+change from the row before within int16), else two; other spaces go as STREAM_SETPOINTS, 5 a frame,
+two slots a row."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tsactl import protocol as p
+from tsactl._tsa_c import ffi
+from tsactl.board import _stream_plan
+
+CPR = (2500.0, 2500.0, 1000.0, 2500.0)
+
+
+def _unpack(msg: int, payload: bytes) -> dict:
+    name = p.MSG_NAMES[msg]
+    buf = ffi.new(f"{p.struct_name(name)} *")
+    ffi.memmove(buf, payload, len(payload))
+    return {"name": name, "msg": buf}
+
+
+def test_turns_rows_go_as_counts_ten_a_frame_and_break_at_changes_beyond_int16() -> None:
+    n = 47
+    full = np.zeros((n, 4))
+    full[:, 0] = 0.01 * np.arange(n)
+    full[:, 2] = -0.3 * np.arange(n)
+    full[15:, 1] = 14.0  # +35,000 counts at row 15: beyond int16
+    plan = _stream_plan(full, CPR, turns_only=True)
+    counts = np.rint(full * np.array(CPR)).astype(np.int64)
+    starts, start = [], 0
+    while start < n:
+        k = plan.frame_rows(start)
+        msg, payload = plan.frame(start, k, 0xF, start & 0xFFFF)
+        f = _unpack(msg, payload)["msg"]
+        assert p.MSG_NAMES[msg] == "stream_counts" and f.rows == k and f.first_row == start
+        rebuilt = np.array([list(f.first)] + [list(f.change[i]) for i in range(k - 1)]).cumsum(axis=0)
+        assert np.array_equal(rebuilt, counts[start : start + k])
+        starts.append(start)
+        start += k
+    assert starts == [0, 10, 15, 25, 35, 45]  # the frame from row 10 stops before the jump
+    costs = np.diff(plan.cum_slots)
+    want = np.ones(n, int)
+    want[0] = want[15] = 2  # the first row (unknown base) and the jump
+    assert np.array_equal(costs, want)
+
+
+def test_other_spaces_go_as_setpoints_five_a_frame_two_slots_a_row() -> None:
+    full = np.linspace(0.0, 0.01, 12)[:, None] * np.ones((1, 4))
+    plan = _stream_plan(full, CPR, turns_only=False)
+    assert plan.frame_rows(0) == p.STREAM_MAX_TICKS and plan.frame_rows(10) == 2
+    msg, payload = plan.frame(10, 2, 0x3, 10)
+    f = _unpack(msg, payload)["msg"]
+    assert p.MSG_NAMES[msg] == "stream_setpoints" and f.rows == 2
+    assert np.allclose([list(f.value[i]) for i in range(2)], full[10:12], atol=1e-7)
+    assert np.array_equal(np.diff(plan.cum_slots), np.full(12, 2))
