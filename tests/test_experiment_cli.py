@@ -121,8 +121,8 @@ def test_train_interrupted_then_resumed_from_its_state_file(tmp_path):
     second = json.loads(r.stdout)
     assert second["resumed_at"] == done and second["cycles_done"] == done + 2 and second["complete"]
     assert [run["underruns"] for run in second["runs"]] == [0, 0]
-    pacing = second["simulator"]  # --sim paces its board: a speed cap, and a lead of one frame's rows
-    assert pacing["speed_cap"] > 0 and pacing["host_lead_s"] == pytest.approx(5 * TICK_S)
+    pacing = second["simulator"]  # --sim paces its board: a speed cap, and a lead of two 10-row frames
+    assert pacing["speed_cap"] > 0 and pacing["host_lead_s"] == pytest.approx(20 * TICK_S)
     peaks = np.array(second["peak_contraction_mm"])
     assert peaks.size == done + 2 and np.all(peaks > 1.0)
     assert np.ptp(peaks) < 0.3  # twisting below the coiling onset is repeatable cycle to cycle

@@ -57,7 +57,7 @@ def session_options(f: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--realtime", is_flag=True, help="--sim: run at wall-clock speed (the same as --speed 1)."),
         click.option("--host-lead-ms", "host_lead_ms", type=click.FloatRange(0, 3_600_000), default=None,
                      help="--sim: pause the simulator while the host has sent nothing for this long, simulated ms "
-                          "(default: one stream frame's rows, 5 ticks; 0: never pause)."),
+                          "(default: two STREAM_COUNTS frames' rows, 20 ticks; 0: never pause)."),
         click.option("--allow-underruns", is_flag=True,
                      help="Accept runs in which the device found its setpoint ring empty (reported, exit 0); "
                           "by default such a run makes the command exit 1."),
