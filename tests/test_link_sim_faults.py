@@ -24,14 +24,14 @@ from tsactl.transport import FaultRates, FaultyTransport
 
 ELF = Path(__file__).resolve().parent.parent / "build" / "firmware" / "tsa_firmware.elf"
 # The figures: 1 % of bytes each dropped, corrupted, duplicated and delayed, both ways. A
-# 27-byte SET_SETPOINT and its 19-byte ACK both arrive intact in only 1/4 of round trips, so a
-# command takes about 4 sends. Default count 3,000 (about 70 s); TSACTL_SIM_FAULT_COMMANDS=10000
-# for the count (about 4 minutes). Session 4: one of two 10,000 runs counted one execution
-# more than commands sent (10,002 for 10,001; cause not found, docs/cli.md "Known limits"), so the
-# default went back to 3,000 until it is understood.
-COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "3000"))
+# 29-byte SET_SETPOINT and its 21-byte ACK both arrive intact in only 1/4 of round trips, so a
+# command takes about 4 sends: 10,000 take about 4 minutes (TSACTL_SIM_FAULT_COMMANDS for fewer).
+# Session 4 saw one run in four count one execution more than commands sent: a damaged frame that
+# passed the CRC-16 (about 1 in 65,000 damaged frames; ~28,000 a run). Frames carry a CRC-32 since
+# protocol 6 (docs/protocol.md, "Why 32 bits").
+COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "10000"))
 SIM_RATE = float(os.environ.get("TSACTL_SIM_FAULT_RATE", "0.01"))
-# Every 100th command appends a stream row (a 91-byte frame: at 1 % each it arrives intact 1 time in
+# Every 100th command appends a stream row (a 93-byte frame: at 1 % each it arrives intact 1 time in
 # 16, so it holds the window for ~30 sends); the previous one (100 back) is acknowledged by then.
 STREAM_EVERY = 100
 # Simulated seconds per wall second. Uncapped (5-7x) the device's 20 ms receive timeout is 3-4 ms of
@@ -131,7 +131,7 @@ def test_stream_through_faults_plays_every_row_once():
     from tsactl.trajectory import Trajectory
 
     with SimulatedBoard(elf=ELF) as sim:
-        # 91-byte frames: at 1 % each a round trip survives ~5 % of the time
+        # 93-byte frames: at 1 % each a round trip survives ~5 % of the time
         board, ft = _connect(sim, rto_initial_s=0.05, rto_min_s=0.005, rto_max_s=0.3, max_backoff=2)
         ft._tx.rates = ft._rx.rates = FaultRates.uniform(0.002, delay_s=0.002)
         n = 600

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import binascii
 import random
+import zlib
 
 import pytest
 
@@ -18,11 +19,21 @@ def ref_crc(data: bytes) -> int:
 
 def ref_frame(seq: int, type_id: int, payload: bytes) -> bytes:
     body = bytes([len(payload), seq, type_id]) + payload
-    crc = ref_crc(body)
-    return bytes([0xA5, 0x5A]) + body + bytes([crc & 0xFF, crc >> 8])
+    return bytes([0xA5, 0x5A]) + body + zlib.crc32(body).to_bytes(4, "little")
 
 
-def test_crc_check_value_and_random_buffers() -> None:
+def test_crc32_check_value_chaining_and_random_buffers() -> None:
+    assert lib.tsa_crc32(0, b"123456789", 9) == 0xCBF43926
+    assert lib.tsa_crc32(0x1234, ffi.NULL, 0) == 0x1234
+    rng = random.Random(6)
+    for _ in range(200):
+        data = bytes(rng.randrange(256) for _ in range(rng.randrange(0, 300)))
+        assert lib.tsa_crc32(0, data, len(data)) == zlib.crc32(data)
+        k = rng.randrange(0, len(data) + 1)
+        assert lib.tsa_crc32(lib.tsa_crc32(0, data[:k], k), data[k:], len(data) - k) == zlib.crc32(data)
+
+
+def test_crc16_check_value_and_random_buffers() -> None:  # the EEPROM parameter image's check
     assert lib.tsa_crc16(0xFFFF, b"123456789", 9) == 0x29B1
     rng = random.Random(1)
     for _ in range(200):
@@ -37,14 +48,44 @@ def test_encode_matches_reference_layout() -> None:
         assert p.encode_frame(200, 0x42, payload) == ref_frame(200, 0x42, payload)
 
 
+def test_damaged_frames_through_one_percent_faults_are_never_accepted() -> None:
+    # The link tests' traffic (29-byte setpoints, every 100th a 93-byte stream frame) through the
+    # fault channel at 1 % each of drop, flip, duplicate and delay: about half the frames arrive
+    # damaged. With the old CRC-16, one damaged frame in ~65,000 came out as valid, a command
+    # never sent (10 in 1,000,000 sends here; 400,000 pass with it 2 % of the time).
+    from tsactl.transport import FaultChannel, FaultRates
+
+    channel = FaultChannel(FaultRates.uniform(0.01, delay_s=0.002), random.Random(11))
+    dec = p.FrameDecoder()
+    sent: set[bytes] = set()
+    accepted = foreign = 0
+    t = 0.0
+    for i in range(400_000):
+        value = (i % 10_000) / 10_000
+        if i % 100 == 99:
+            frame = p.encode_frame(i & 0xFF, "stream_setpoints", p.pack(
+                "stream_setpoints", rows=1, mask=2, first_row=i & 0xFFFF, value=[[0.0, value, 0, 0]] + [[0.0] * 4] * 4))
+        else:
+            frame = p.encode_frame(i & 0xFF, "set_setpoint", p.pack("set_setpoint", value=[value, 0, 0, 0], mask=1))
+        sent.add(frame)
+        channel.inject(frame, t)
+        t += 0.004
+        for f in dec.feed(channel.take_due(t, 1 << 30)):
+            accepted += 1
+            foreign += p.encode_frame(f.seq, f.type, f.payload) not in sent
+    stats = dec.stats
+    assert foreign == 0, (foreign, stats)
+    assert 150_000 < accepted < 250_000 and stats["crc_errors"] > 100_000, (accepted, stats)
+
+
 def test_encode_rejects_oversize_and_bad_seq() -> None:
     with pytest.raises(p.ProtocolError, match="exceeds the maximum"):
         p.encode_frame(1, 1, bytes(p.MAX_PAYLOAD + 1))
     with pytest.raises(p.ProtocolError, match="sequence number"):
         p.encode_frame(256, 1, b"")
-    out = ffi.new("uint8_t[]", 8)
+    out = ffi.new("uint8_t[]", 11)
     n = ffi.new("size_t *")
-    assert lib.tsa_frame_encode(0, 1, b"abc", 3, out, 8, n) == lib.TSA_ERR_SIZE
+    assert lib.tsa_frame_encode(0, 1, b"abc", 3, out, 11, n) == lib.TSA_ERR_SIZE
 
 
 def _random_frames(rng: random.Random, count: int) -> list[tuple[int, int, bytes]]:

@@ -49,7 +49,7 @@ struct ReplySlot {  // last replies, re-sent verbatim for a repeated sequence nu
     uint8_t seq;
     uint8_t cmd_type;
     uint8_t len;       // 0: a query's reply, not kept (answered afresh)
-    uint16_t cmd_crc;  // the command frame's CRC: a retransmission is byte-identical
+    uint16_t cmd_crc;  // low half of the command frame's CRC-32: a retransmission is byte-identical
     uint8_t bytes[REPLY_CACHE_BYTES];
 };
 
@@ -108,7 +108,10 @@ tsa_params_channel_t params_channel[TSA_NUM_CHANNELS];
 uint16_t boot_counter;
 uint8_t param_source;
 uint32_t loop_count;
-uint16_t frame_crc;  // CRC of the command frame being handled
+// Low half of the CRC-32 of the command frame being handled: with SEQ (and TYPE) it tells a copy
+// from a new command. The full CRC is the decoder's check; 16 bits are kept to save RAM (the SEQ of
+// the last 16 commands already differ, the CRC only guards against a host that restarted without PING).
+uint16_t frame_crc;
 
 union {
     tsa_msg_ack_t ack;
@@ -517,7 +520,7 @@ bool is_query(uint8_t type)
 void handle_frame()
 {
     control::lease_renew();  // any valid frame keeps the lease
-    frame_crc = frame.crc;
+    frame_crc = (uint16_t)frame.crc;
     frame_is_resend = false;
     int16_t size = command_size(frame.type);
     if (size < 0) {

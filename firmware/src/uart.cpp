@@ -9,7 +9,7 @@
 #include "wake.h"
 
 extern "C" {
-#include "tsa/crc16.h"
+#include "tsa/crc32.h"
 #include "tsa/frame.h"
 }
 
@@ -274,15 +274,18 @@ uint8_t copy_in(uint8_t head, const uint8_t *data, uint8_t n)
 inline void put_frame(uint8_t head, uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
 {
     const uint8_t header[3] = {len, seq, type};
-    uint16_t crc = tsa_crc16(tsa_crc16(TSA_CRC16_INIT, header, sizeof(header)), payload, len);
+    uint32_t crc = tsa_crc32(tsa_crc32(0, header, sizeof(header)), payload, len);
     fw_tx_buf[head++] = TSA_FRAME_SYNC0;
     fw_tx_buf[head++] = TSA_FRAME_SYNC1;
     fw_tx_buf[head++] = len;
     fw_tx_buf[head++] = seq;
     fw_tx_buf[head++] = type;
     head = copy_in(head, payload, len);
-    fw_tx_buf[head++] = (uint8_t)(crc & 0xFFu);
-    fw_tx_buf[head] = (uint8_t)(crc >> 8);
+    static_assert(TSA_FRAME_CRC_BYTES == 4, "CRC-32, least significant byte first");
+    fw_tx_buf[head++] = (uint8_t)crc;  // byte by byte: the ring index wraps
+    fw_tx_buf[head++] = (uint8_t)(crc >> 8);
+    fw_tx_buf[head++] = (uint8_t)(crc >> 16);
+    fw_tx_buf[head] = (uint8_t)(crc >> 24);
 }
 }  // namespace
 

@@ -32,7 +32,7 @@ CATEGORIES: list[tuple[str, str]] = [
     ("RX ISR", r"^__vector_25$"),
     ("encoder ISR", r"^__vector_9$"),
     ("TWI ISR", r"^__vector_39$"),
-    ("CRC", r"tsa_crc16"),
+    ("CRC", r"tsa_crc32|tsa_crc16"),
     ("frame encode", r"tsa_frame_encode|tsa_frame_write"),
     ("take_telemetry", r"take_telemetry"),
     ("TX ring copy (uart::write*, put_frame)", r"uart::write|uart::tx_|put_frame|reserve_locked|\bcommit\b"),

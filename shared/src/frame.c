@@ -2,7 +2,7 @@
 
 #include <string.h>
 
-#include "tsa/crc16.h"
+#include "tsa/crc32.h"
 
 _Static_assert(TSA_FRAME_MAX_BYTES == TSA_FRAME_MAX_PAYLOAD + TSA_FRAME_OVERHEAD, "frame size");
 _Static_assert(TSA_FRAME_OVERHEAD == TSA_FRAME_HEADER_BYTES + TSA_FRAME_CRC_BYTES, "overhead");
@@ -13,7 +13,7 @@ _Static_assert(TSA_FRAME_MAX_BYTES < 256, "n and scan are 8-bit");
 tsa_status_t tsa_frame_encode(uint8_t seq, uint8_t type, const uint8_t *payload, size_t len,
                               uint8_t *out, size_t out_cap, size_t *out_len)
 {
-    uint16_t crc;
+    uint32_t crc;
     if (out == NULL || out_len == NULL || (payload == NULL && len > 0)) {
         return TSA_ERR_NULL;
     }
@@ -28,11 +28,18 @@ tsa_status_t tsa_frame_encode(uint8_t seq, uint8_t type, const uint8_t *payload,
     if (len > 0) {
         memmove(out + TSA_FRAME_HEADER_BYTES, payload, len);
     }
-    crc = tsa_crc16(TSA_CRC16_INIT, out + 2, len + 3);
-    out[TSA_FRAME_HEADER_BYTES + len] = (uint8_t)(crc & 0xFFu);
-    out[TSA_FRAME_HEADER_BYTES + len + 1] = (uint8_t)(crc >> 8);
+    crc = tsa_crc32(0, out + 2, len + 3);
+    tsa_frame_put_crc(out + TSA_FRAME_HEADER_BYTES + len, crc);
     *out_len = len + TSA_FRAME_OVERHEAD;
     return TSA_OK;
+}
+
+void tsa_frame_put_crc(uint8_t *out, uint32_t crc)
+{
+    out[0] = (uint8_t)(crc & 0xFFu);
+    out[1] = (uint8_t)((crc >> 8) & 0xFFu);
+    out[2] = (uint8_t)((crc >> 16) & 0xFFu);
+    out[3] = (uint8_t)(crc >> 24);
 }
 
 tsa_status_t tsa_frame_decoder_init(tsa_frame_decoder_t *dec)
@@ -107,9 +114,9 @@ tsa_status_t tsa_frame_decoder_poll(tsa_frame_decoder_t *dec, tsa_frame_t *out, 
             }
         } else if (i + 1u == (unsigned)dec->buf[2] + TSA_FRAME_OVERHEAD) {
             uint8_t len = dec->buf[2];
-            uint16_t crc = tsa_crc16(TSA_CRC16_INIT, dec->buf + 2, (size_t)len + 3u);
-            uint16_t got = (uint16_t)(dec->buf[TSA_FRAME_HEADER_BYTES + len] |
-                                      ((uint16_t)dec->buf[TSA_FRAME_HEADER_BYTES + len + 1] << 8));
+            uint32_t crc = tsa_crc32(0, dec->buf + 2, (size_t)len + 3u);
+            const uint8_t *c = dec->buf + TSA_FRAME_HEADER_BYTES + len;
+            uint32_t got = (uint32_t)c[0] | ((uint32_t)c[1] << 8) | ((uint32_t)c[2] << 16) | ((uint32_t)c[3] << 24);
             if (crc != got) {
                 dec->stats.crc_errors++;
                 resync(dec);

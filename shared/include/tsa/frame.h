@@ -2,8 +2,10 @@
  *
  * Wire layout (all multi-byte values little-endian):
  *   SYNC0 0xA5 | SYNC1 0x5A | LEN (payload bytes, 0..TSA_FRAME_MAX_PAYLOAD) | SEQ | TYPE |
- *   PAYLOAD[LEN] | CRC16 low byte | CRC16 high byte
- * The CRC (tsa/crc16.h, CCITT-FALSE) covers LEN, SEQ, TYPE and PAYLOAD.
+ *   PAYLOAD[LEN] | CRC32 (4 bytes, least significant first)
+ * The CRC (tsa/crc32.h, IEEE as zlib.crc32) covers LEN, SEQ, TYPE and PAYLOAD. Why 32 bits: at
+ * 1 % byte faults (drop, flip, duplicate) about half the frames arrive damaged, and CRC-16 let
+ * one damaged frame in ~65,000 through (a command with a wrong value, run as new).
  *
  * The decoder keeps the raw bytes of the frame in progress. After any error (LEN too large,
  * CRC mismatch, truncation reported by tsa_frame_decoder_timeout) it rescans those bytes for the
@@ -24,9 +26,9 @@ extern "C" {
 #define TSA_FRAME_SYNC1 0x5A
 #define TSA_FRAME_MAX_PAYLOAD 96
 #define TSA_FRAME_HEADER_BYTES 5
-#define TSA_FRAME_CRC_BYTES 2
-#define TSA_FRAME_OVERHEAD 7
-#define TSA_FRAME_MAX_BYTES 103 /* TSA_FRAME_MAX_PAYLOAD + TSA_FRAME_OVERHEAD */
+#define TSA_FRAME_CRC_BYTES 4
+#define TSA_FRAME_OVERHEAD 9
+#define TSA_FRAME_MAX_BYTES 105 /* TSA_FRAME_MAX_PAYLOAD + TSA_FRAME_OVERHEAD */
 
 /* One decoded frame. */
 typedef struct {
@@ -34,7 +36,7 @@ typedef struct {
     uint8_t type;
     uint8_t len;
     uint8_t payload[96]; /* TSA_FRAME_MAX_PAYLOAD */
-    uint16_t crc;        /* the frame's CRC (over LEN, SEQ, TYPE, PAYLOAD) */
+    uint32_t crc;        /* the frame's CRC-32 (over LEN, SEQ, TYPE, PAYLOAD) */
 } tsa_frame_t;
 
 /* Decoder counters: every byte that arrives ends up in exactly one frame or in bytes_skipped. */
@@ -47,7 +49,7 @@ typedef struct {
 } tsa_frame_stats_t;
 
 typedef struct {
-    uint8_t buf[103]; /* TSA_FRAME_MAX_BYTES: raw bytes from SYNC0 on */
+    uint8_t buf[105]; /* TSA_FRAME_MAX_BYTES: raw bytes from SYNC0 on */
     uint8_t n;        /* bytes held in buf */
     uint8_t scan;     /* bytes of buf already parsed */
     uint8_t pad[2];
@@ -58,6 +60,10 @@ typedef struct {
  * TSA_ERR_SIZE if len > TSA_FRAME_MAX_PAYLOAD or out_cap is too small. */
 tsa_status_t tsa_frame_encode(uint8_t seq, uint8_t type, const uint8_t *payload, size_t len,
                               uint8_t *out, size_t out_cap, size_t *out_len);
+
+/* Write a frame's CRC-32 into out[0..3], least significant byte first (for writers that lay
+ * the frame out themselves, as the firmware's TX ring does). */
+void tsa_frame_put_crc(uint8_t *out, uint32_t crc);
 
 tsa_status_t tsa_frame_decoder_init(tsa_frame_decoder_t *dec);
 

@@ -20,11 +20,12 @@
 extern "C" {
 #endif
 
-#define TSA_PROTOCOL_VERSION 5 /* 2: stream row index (first_row / next_row), reply cache 7;
+#define TSA_PROTOCOL_VERSION 6 /* 2: stream row index (first_row / next_row), reply cache 7;
                                 * 3: STATUS commands_executed, stale_frames;
                                 * 4: telemetry in counts, 56 bytes, link counters only in STATUS;
                                 * 5: the setpoint ring counts 8-byte slots (a row takes 1 or 2:
-                                *    TSA_STREAM_NARROW_MAX_DELTA), STATUS stream_rows */
+                                *    TSA_STREAM_NARROW_MAX_DELTA), STATUS stream_rows;
+                                * 6: frames end in a CRC-32 (tsa/frame.h), not a CRC-16 */
 #define TSA_NUM_CHANNELS 4
 #define TSA_STREAM_MAX_TICKS 5   /* setpoint rows per STREAM_SETPOINTS frame */
 /* The setpoint ring holds 8-byte slots. A row takes one ("narrow": per channel the change in
