@@ -129,3 +129,40 @@ def test_without_telemetry_or_tick_period_the_wall_clock_alone_times_out():
         link, dev = _one_command_sent(device_tick_s, with_telemetry)
         dev.stall(RTO_S + 0.003)
         assert link.stats.retransmissions == 1 and link.stats.timeouts_deferred == 0
+
+
+def _ack(seq: int, tick: int) -> bytes:
+    return p.encode_frame(seq, "ack", p.pack("ack", cmd_type=p.msg_id("set_telemetry"), tick=tick))
+
+
+def test_commands_queued_at_the_device_are_not_timed_out_while_it_answers_in_order():
+    # Four commands sent at once; the device takes 15 ms of its clock for each (a busy receive
+    # ring), under the 20 ms timeout per answer but 60 ms for the last. Each answer restarts the
+    # timers of those still waiting (RFC 6298, 5.3): no copy is sent. Timed from their own sends,
+    # the last three timed out and were sent again (answered twice: duplicate ACKs).
+    for restart, resent in ((True, 0), (False, 3)):
+        link, wire, clock = _link()
+        link.config.restart_timers_on_progress = restart
+        dev = Device(link, clock)
+        dev.run(3, TICK_S)
+        cmds = [link.submit(p.msg_id("set_telemetry"), p.pack("set_telemetry", decimation=1)) for _ in range(4)]
+        for _ in range(4):
+            dev.run(15, TICK_S)
+            served = next(c for c in cmds if not c.done)
+            link.feed(_ack(served.seq, dev.tick))
+        assert all(c.done for c in cmds)
+        assert link.stats.retransmissions == resent and len(wire.frames) == 4 + resent
+
+
+def test_a_lost_command_behind_answered_ones_is_resent_one_timeout_after_the_last_answer():
+    link, wire, clock = _link()
+    dev = Device(link, clock)
+    dev.run(3, TICK_S)
+    first, lost = (link.submit(p.msg_id("set_telemetry"), p.pack("set_telemetry", decimation=1)) for _ in range(2))
+    dev.run(10, TICK_S)
+    link.feed(_ack(first.seq, dev.tick))  # the newest is never answered: no fast retransmit
+    rto_s = link.stats.rto_s  # the answer's RTT sample set it (30 ms here)
+    dev.run(round(rto_s / TICK_S) - 1, TICK_S)
+    assert link.stats.retransmissions == 0  # its timer restarted at the answer: not yet due
+    dev.run(2, TICK_S)
+    assert link.stats.retransmissions == 1 and wire.frames[-1] == wire.frames[1] and not lost.done

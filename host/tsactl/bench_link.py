@@ -39,6 +39,8 @@ def _phase(pipeline: int) -> list[dict]:
             dropped0 = int(board.diag()["telemetry_dropped"])
             sim0, wall0 = sim.sim_time_s(), time.monotonic()
             bytes_in0, bytes_out0 = board.link.stats.bytes_in, board.link.stats.bytes_out
+            link0 = {k: getattr(board.link.stats, k)
+                     for k in ("retransmissions", "fast_retransmissions", "duplicate_acks", "timeouts_deferred")}
             try:
                 result = board.stream(traj, pipeline=pipeline)
             except LinkError as exc:  # report the failure as a figure instead of hiding the others
@@ -85,6 +87,12 @@ def _phase(pipeline: int) -> list[dict]:
         {"name": f"{tag}.device_cpu_in_tick", "value": diag["tick_cycles_sum"] / cycles, "unit": "fraction"},
         {"name": f"{tag}.line_use_host_to_device", "value": up, "unit": "fraction"},
         {"name": f"{tag}.line_use_device_to_host", "value": down, "unit": "fraction"},
+        {"name": f"{tag}.device_rx_ring_high_water", "value": diag["rx_ring_max"], "unit": "bytes of 511"},
+        # Re-sends over the phase: after a timeout (retransmissions - fast), after a newer answer
+        # (fast), and the answers that came for a command already completed (duplicate ACKs: the
+        # original was not lost, only late); timeouts held back because the device clock had not
+        # yet run them.
+        *({"name": f"{tag}.link_{k}", "value": getattr(stats, k) - link0[k], "unit": "count"} for k in link0),
         {"name": f"{tag}.srtt", "value": (stats.srtt_s or 0.0) * 1e3, "unit": "ms"},
         {"name": f"{tag}.sim_speed", "value": sim_s / wall_s, "unit": "sim s / wall s"},
     ]

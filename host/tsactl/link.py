@@ -131,6 +131,10 @@ class LinkConfig:
     # order: an answer to a command first sent after the last send of an unanswered one means that
     # one (or its answer) was lost, so re-send it now instead of waiting for its timeout.
     fast_retransmit: bool = True
+    # Each answer restarts the timeout of every command still in flight (RFC 6298, 5.3): a command
+    # waiting at the device behind others is not lost. A loss is still found at once by
+    # fast_retransmit, or one timeout after the last answer.
+    restart_timers_on_progress: bool = True
     # While telemetry flows, a timeout also needs the device's own clock (the ticks telemetry
     # reports) to have run that long since the send: a simulator or a host descheduled for tens
     # of ms (no bytes arrive, or they wait unread) is not a lost frame. Silence longer than this
@@ -358,6 +362,16 @@ class Link:
             # timeout there means a lost frame, not a slower path).
             self.stats.rto_s = self._rto_base()
         cmd._complete(ack)
+        if self.config.restart_timers_on_progress:
+            # RFC 6298 (5.3): an answer restarts the timers of the commands still in flight. The
+            # device serves its receive ring in order, so a command queued there behind others
+            # waits for their service too (a 93-byte stream frame is ~5 ms of a 1 kHz device's
+            # spare cycles); timed from its own send, the last of a burst timed out and its copy
+            # queued behind it (bench_link: re-sends answered twice, RX ring overruns).
+            restart = now + self.stats.rto_s
+            for seq in self._order:
+                waiting = self._pending[seq]
+                waiting.deadline = max(waiting.deadline, restart)
         if self.config.fast_retransmit:
             self._fast_retransmit_locked(cmd.first_send_no, now)
         self._window_free.notify_all()
