@@ -92,3 +92,50 @@ def test_contraction_and_length_setpoint_spaces_use_tsa_inverse() -> None:
             link.call("set_setpoint", value=[0.0, L0 + 0.01, 0.0, 0.0], mask=0x2)
         assert nak.value.error == "TSA_ERR_DOMAIN" and nak.value.field_index == 1
         link.close()
+
+
+def _boot_at_250k(board: SimulatedBoard, link: FwLink, tick_period_us: int) -> None:
+    link.set_params("global", {"baud_code": 2, "tick_period_us": tick_period_us, "telemetry_decimation": 4,
+                               "lease_timeout_ms": 0})
+    link.call("save_params", abort_after_bytes=0)
+    for _ in range(200):
+        if not link.status()["eeprom_busy"]:
+            break
+        link.wait_sim(0.05)
+    n = len(link.boots)
+    board.reset()
+    link.wait_boot(n)
+    assert board.stats()["uart"]["cycles_per_byte"] == 640  # 250 kbaud, 8N1
+
+
+def test_telemetry_that_would_fill_the_line_is_refused_and_the_device_stays_reachable() -> None:
+    """At 250 kbaud telemetry every 1 ms tick needs 260 % of the line. Accepted (and saved), it left
+    no room for any reply, after every reset. The device refuses it, by SET_PARAMS and by
+    SET_TELEMETRY, against the rate UART0 runs at now: a block that would fit at the 1 Mbaud it
+    asks for (which applies only after a reset) is refused too, and the old block stays active."""
+    require_sim()
+    with SimulatedBoard(elf=FW_ELF) as board:
+        link = FwLink(board)
+        _boot_at_250k(board, link, 1000)
+        before = link.get_params("global")
+        assert (before["baud_code"], before["tick_period_us"], before["telemetry_decimation"]) == (2, 1000, 4)
+        for values in ({"telemetry_decimation": 1}, {"baud_code": 0, "telemetry_decimation": 1}):
+            with pytest.raises(Nak) as nak:
+                link.set_params("global", values, base=before)
+            assert (nak.value.error, nak.value.field_index) == ("TSA_ERR_PARAM", 2), values
+            assert "at most 80 % of the device->host line" in str(nak.value)
+            assert link.get_params("global") == before
+        with pytest.raises(Nak) as nak:
+            link.call("set_telemetry", decimation=3)  # 86.7 %
+        assert (nak.value.error, nak.value.field_index) == ("TSA_ERR_PARAM", 2)
+        link.call("set_telemetry", decimation=4)  # 65 %: accepted, and every STATUS is answered
+        dropped0 = link.call("get_diag")["telemetry_dropped"]
+        first = link.status()["tick"]
+        since_boot = len(link.telemetry)  # frames before the reset count from tick 0 too
+        for _ in range(100):
+            link.status()
+        last = link.status()["tick"]
+        assert link.call("get_diag")["telemetry_dropped"] == dropped0
+        link.close()
+    ticks = np.array([t["tick"] for t in link.telemetry[since_boot:] if first < t["tick"] <= last])
+    assert ticks.size > 10 and np.all(np.diff(ticks) == 4), "telemetry every 4th tick, none skipped"

@@ -7,6 +7,8 @@ At 1 kHz with telemetry every tick, every tick has its frame (ticks consecutive,
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -105,3 +107,45 @@ def test_no_telemetry_frame_is_dropped_behind_a_queued_reply(tick_us: int) -> No
     assert last - first > 20, "the polls must span many ticks"
     assert diag["telemetry_dropped"] == dropped0
     assert ticks.size == last - first and np.all(np.diff(ticks) == 1), "telemetry skipped ticks"
+
+
+def test_pipelined_commands_wait_for_telemetry_room_instead_of_dropping_frames() -> None:
+    """Eight STATUS requests in flight at a 1 ms tick with telemetry every tick: the device always
+    has a command waiting, so it starts one at every moment the TX ring allows. Telemetry (65 % of
+    the line) plus replies want more than the line carries; the frames must all go out and the
+    replies share what is left. (When a command started with room for its reply only, a telemetry
+    frame due while it was handled found that room held and was dropped: 10 to 16 frames in this
+    test's 1,200 replies.)"""
+    require_sim()
+    in_flight, total = 8, 1200
+    with SimulatedBoard(elf=FW_ELF) as board:
+        link = FwLink(board)
+        link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 1, "tick_period_us": 1000})
+        first = link.status()["tick"]
+        dropped0 = link.call("get_diag")["telemetry_dropped"]
+        sent = answered = 0
+        seq = 0x40
+        deadline = time.monotonic() + 60.0
+        while answered < total and time.monotonic() < deadline:
+            while sent - answered < in_flight and sent < total:
+                seq = (seq + 1) & 0xFF
+                link.send_raw(p.encode_frame(seq, "get_status"))
+                sent += 1
+            link.pump()
+            while link.replies:
+                reply = link.replies.pop(0)
+                assert reply.name == "status", f"unexpected reply {reply.name}"
+                answered += 1
+        last = link.status()["tick"]
+        link.wait_sim(0.003)
+        diag = link.call("get_diag")
+        ticks = np.array([t["tick"] for t in link.telemetry if first < t["tick"] <= last])
+        link.close()
+    assert answered == total, f"{answered} of {total} STATUS requests answered"
+    assert diag["telemetry_dropped"] == dropped0
+    assert ticks.size == last - first and np.all(np.diff(ticks) == 1), "telemetry skipped ticks"
+    # Replies get most of the line telemetry leaves (1 Mbaud, 8N1: 100 bytes a 1 ms tick).
+    telemetry_bytes = p.payload_size("telemetry") + p.FRAME_OVERHEAD
+    status_bytes = p.payload_size("status") + p.FRAME_OVERHEAD
+    replies_per_tick_max = (100 - telemetry_bytes) / status_bytes
+    assert total / (last - first) > 0.6 * replies_per_tick_max

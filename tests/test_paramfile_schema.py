@@ -66,3 +66,14 @@ def test_render_keeps_comments_and_round_trips(tmp_path):
     f.write_text(again)
     ps = pf.load(f)
     assert ps.channels[1]["kp_v_per_rev"] == 0.5 and ps.channels[2]["kp_v_per_rev"] == pytest.approx(0.27)
+
+
+def test_telemetry_beyond_the_line_names_the_rule_and_the_share(tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text("[global]\nbaud_code = 2\ntick_period_us = 1000\ntelemetry_decimation = 1\n")
+    ps = pf.load(f)
+    base_channels = {ch: p.param_defaults("channel") for ch in range(1, 5)}
+    with pytest.raises(pf.ParamFileError, match=r"telemetry_decimation = 1: violates a cross-field rule: "
+                                                 r"telemetry_decimation telemetry may take at most 80 %.*"
+                                                 r"baud_code = 2 \(250000 baud\) would need 260 %"):
+        pf.validate(ps, p.param_defaults("global"), base_channels, f)

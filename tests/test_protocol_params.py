@@ -65,6 +65,43 @@ def test_cross_field_rules() -> None:
     assert c.status_name == "TSA_ERR_SIZE"
 
 
+def test_telemetry_line_share_is_the_wire_arithmetic() -> None:
+    """tsa_params_telemetry_line_percent against bits on the wire: (payload + frame overhead) bytes
+    of 10 bits (8N1) per tick_period_us x decimation, over the baud rate."""
+    frame_bits = (p.payload_size("telemetry") + p.FRAME_OVERHEAD) * 10
+    for code, baud in p.BAUD_RATES.items():
+        for tick_us in (1000, 1625, 4000, 8000, 32000):
+            for decimation in (1, 2, 7, 10000):
+                expected = 100.0 * frame_bits / (tick_us * decimation * 1e-6) / baud
+                assert p.telemetry_line_percent(tick_us, decimation, code) == pytest.approx(expected, rel=1e-6)
+        assert p.telemetry_line_percent(1000, 0, code) == 0.0  # off
+    with pytest.raises(ValueError, match="baud_code=3"):
+        p.telemetry_line_percent(1000, 1, 3)
+
+
+def test_validator_refuses_telemetry_beyond_its_share_of_the_line() -> None:
+    """A block whose telemetry would fill more than TSA_TELEMETRY_LINE_PERCENT of the line at its
+    baud_code is refused naming telemetry_decimation: at 500 kbaud a 65-byte frame every 1,625 us
+    is exactly 80 %, every 1,624 us just over."""
+    assert p.param_fields("global")[int(lib.TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION)].name == "telemetry_decimation"
+
+    def check(**values: int) -> tuple[str, str | None]:
+        c = p.validate_params("global", p.pack_params("global", values))
+        return c.status_name, c.field_name
+
+    assert p.TELEMETRY_LINE_PERCENT == 80
+    assert check(baud_code=1, tick_period_us=1625, telemetry_decimation=1) == ("TSA_OK", None)
+    assert check(baud_code=1, tick_period_us=1624, telemetry_decimation=1) == ("TSA_ERR_PARAM", "telemetry_decimation")
+    assert check(baud_code=2, tick_period_us=1000, telemetry_decimation=1) == ("TSA_ERR_PARAM", "telemetry_decimation")
+    assert check(baud_code=2, tick_period_us=1000, telemetry_decimation=4) == ("TSA_OK", None)  # 65 %
+    assert check(baud_code=2, tick_period_us=1000, telemetry_decimation=0) == ("TSA_OK", None)  # off
+    assert check(baud_code=0, tick_period_us=1000, telemetry_decimation=1) == ("TSA_OK", None)  # 65 %
+    nak = {"cmd_type": p.msg_id("set_telemetry"), "error": int(lib.TSA_ERR_PARAM),
+           "field": int(lib.TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION), "block": p.block_id("global")}
+    text = p.nak_description(nak)
+    assert "'telemetry_decimation'" in text and "at most 80 % of the device->host line" in text
+
+
 def _image(seq: int, kp: float = 0.27) -> bytes:
     return p.build_param_image(
         p.ParamImage(seq, p.param_defaults("global"), [p.param_defaults("channel") | {"kp_v_per_rev": kp}] * 4)

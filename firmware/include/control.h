@@ -108,7 +108,10 @@ uint32_t now_cycles();
 void note_sleep(uint32_t cycles);  // main loop: cycles spent asleep (minus tick ISR time)
 bool tick_ran_while_sleeping(uint16_t *cycles);
 void set_sleeping(bool sleeping);  // main loop: about to sleep / woke up
-bool telemetry_pending();  // false: no frame waits for the main loop (kept for idle())
+// Timer 1 counts (FW_TIMER1_CYCLES_PER_COUNT cycles each) until the tick that queues the next
+// telemetry frame; 0 when it is due now, UINT32_MAX when telemetry is off. The main loop starts a
+// command only when that frame will still find room after the reply (main.cpp, service_link).
+uint32_t counts_to_next_telemetry();
 
 }  // namespace control
 

@@ -22,10 +22,11 @@ bool write(const uint8_t *data, uint8_t n);
 // all or nothing, false when the ring lacks len + TSA_FRAME_OVERHEAD bytes. Never blocks.
 bool write_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len);
 // Main loop: hold n bytes of the TX ring for the reply of the command about to be handled (false:
-// not that much room). write()/write_frame() take the held room; release_reply_room() returns it
-// when no reply was written. The tick's telemetry never takes held room, so a checked reply
-// always fits, and telemetry needs only its own bytes when no command is being handled.
-bool claim_reply_room(uint8_t n);
+// not n + also_free bytes free; nothing is held then). write()/write_frame() take the held room;
+// release_reply_room() returns it when no reply was written. The tick's telemetry never takes
+// held room, so a checked reply always fits, and telemetry needs only its own bytes when no
+// command is being handled. also_free: room the tick may need meanwhile (a telemetry frame).
+bool claim_reply_room(uint8_t n, uint8_t also_free);
 void release_reply_room();
 // The same for an unsolicited frame (BOOT, telemetry) with the device's own sequence counter,
 // queued only if `keep_free` bytes (plus any room held for a reply) stay free after it. Safe from the tick ISR: writers reserve

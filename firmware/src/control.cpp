@@ -967,7 +967,23 @@ bool tick_ran_while_sleeping(uint16_t *cycles)
 
 void set_sleeping(bool sleeping) { main_sleeping = sleeping ? 1 : 0; }
 
-bool telemetry_pending() { return false; }  // the tick queues its frames itself
+uint32_t counts_to_next_telemetry()
+{
+    uint16_t countdown, counts;
+    bool tick_pending;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        if (telemetry_decimation == 0) {
+            return UINT32_MAX;
+        }
+        countdown = telemetry_countdown;
+        counts = TCNT1;  // 16-bit read through TEMP: interrupts off
+        tick_pending = (TIFR1 & _BV(OCF1A)) != 0;
+    }
+    // countdown 1: the next tick sends a frame. A compare match not yet served is due now.
+    uint16_t left_in_period = tick_pending ? 0 : (uint16_t)(period_counts - counts);
+    return (uint32_t)(countdown - 1u) * period_counts + left_in_period;
+}
 
 
 }  // namespace control

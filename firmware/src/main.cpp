@@ -104,6 +104,8 @@ uint16_t rx_timeout_ticks = 3;  // FW_RX_IDLE_TIMEOUT_US in ticks (at least 2)
 bool starve_watchdog;
 
 tsa_params_global_t params_global;
+uint8_t line_baud_code;  // the rate UART0 runs at (params_global.baud_code as booted)
+uint16_t line_counts_per_byte = 20;  // timer 1 counts (0.5 us) per byte on the line: 20 at 1 Mbaud, 8N1
 tsa_params_channel_t params_channel[TSA_NUM_CHANNELS];
 uint16_t boot_counter;
 uint8_t param_source;
@@ -122,9 +124,6 @@ union {
     tsa_msg_diag_t diag;
     tsa_msg_models_t models;
 } out;
-
-// TX room telemetry needs: its frame plus a full reply kept free for commands.
-const uint16_t TELEMETRY_TX_ROOM = sizeof(tsa_msg_telemetry_t) + TSA_FRAME_OVERHEAD + TSA_FRAME_MAX_BYTES;
 
 // Encode a reply into the reply cache and queue it. PING replies are not cached.
 void reply(uint8_t type, const void *payload, uint8_t len, bool cache = true)
@@ -228,6 +227,13 @@ void load_defaults()
     }
 }
 
+// Telemetry this often fits the line UART0 runs at now (tsa_params_validate checks the block's
+// own baud_code, which applies only after a reset; tick period and decimation apply at once).
+bool telemetry_fits_line(uint16_t tick_period_us, uint16_t decimation)
+{
+    return tsa_params_telemetry_fits(tick_period_us, decimation, line_baud_code) == TSA_OK;
+}
+
 void cmd_set_params()
 {
     const tsa_msg_set_params_t &m = cmd.set_params;
@@ -247,7 +253,13 @@ void cmd_set_params()
         return;
     }
     if (m.block == TSA_PARAM_BLOCK_GLOBAL) {
-        memcpy(&params_global, m.data, sizeof(params_global));
+        tsa_params_global_t g;
+        memcpy(&g, m.data, sizeof(g));
+        if (!telemetry_fits_line(g.tick_period_us, g.telemetry_decimation)) {
+            nak(TSA_ERR_PARAM, TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION, TSA_PARAM_BLOCK_GLOBAL);
+            return;
+        }
+        params_global = g;
         apply_all_params();
     } else {
         memcpy(&params_channel[m.channel], m.data, sizeof(tsa_params_channel_t));
@@ -598,6 +610,8 @@ void handle_frame()
     case TSA_MSG_ID_SET_TELEMETRY:
         if (cmd.set_telemetry.decimation > 10000u) {
             nak(TSA_ERR_RANGE);
+        } else if (!telemetry_fits_line(params_global.tick_period_us, cmd.set_telemetry.decimation)) {
+            nak(TSA_ERR_PARAM, TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION, TSA_PARAM_BLOCK_GLOBAL);
         } else {
             control::set_telemetry_decimation(cmd.set_telemetry.decimation);
             ack();
@@ -670,11 +684,26 @@ bool service_one()
     return true;
 }
 
-// Parse received bytes while the TX ring can take a full reply (flow control without blocking).
+// TX room a command must leave, besides its reply, for the telemetry frame due next: the frame's
+// bytes less those the line sends until then (a reply sits in the ring until the line has sent it,
+// and at 250 kbaud that takes 4 ms). Without it, a command started on a ring still busy with the
+// last reply left the next frame no room, and the frame was dropped: STATUS polled back to back at
+// a 1 ms tick and 1 Mbaud lost one frame in about four runs, eight in flight lost 10 to 16 in 1,200.
+uint8_t telemetry_room_wanted()
+{
+    const uint8_t frame_bytes = sizeof(tsa_msg_telemetry_t) + TSA_FRAME_OVERHEAD;
+    uint32_t sent_until_then = control::counts_to_next_telemetry() / line_counts_per_byte;
+    return sent_until_then >= frame_bytes ? 0 : (uint8_t)(frame_bytes - sent_until_then);
+}
+
+uint16_t reply_room_wanted() { return TSA_FRAME_MAX_BYTES + telemetry_room_wanted(); }
+
+// Parse received bytes while the TX ring can take a full reply and that telemetry room (flow
+// control without blocking: the command waits in the RX ring until the line has sent enough).
 void service_link()
 {
     for (uint8_t budget = 0; budget < 16; ++budget) {  // bounded: at most 16 frames or chunks per pass
-        if (!uart::claim_reply_room(TSA_FRAME_MAX_BYTES)) {
+        if (!uart::claim_reply_room(TSA_FRAME_MAX_BYTES, telemetry_room_wanted())) {
             return;
         }
         bool more = service_one();
@@ -703,8 +732,8 @@ void idle()
     uart::set_rx_wake_threshold(need);
     uint16_t tx_free = uart::tx_free();
     bool rx_work = need == 0 || uart::rx_count() >= need;
-    if ((rx_work && tx_free >= TSA_FRAME_MAX_BYTES) || (control::telemetry_pending() && tx_free >= TELEMETRY_TX_ROOM)) {
-        return;  // work is possible right now
+    if (rx_work && tx_free >= reply_room_wanted()) {
+        return;  // work is possible right now (service_link's test; a draining ring wakes us when empty, or the tick does)
     }
     uint32_t t0 = control::now_cycles();
     control::set_sleeping(true);
@@ -741,7 +770,9 @@ int main()
     load_defaults();
     boot_counter = storage::boot_count_increment();
     param_source = storage::load(&params_global, params_channel);
-    uart::init(tsa_params_baud(params_global.baud_code));
+    line_baud_code = params_global.baud_code;
+    uart::init(tsa_params_baud(line_baud_code));
+    line_counts_per_byte = (uint16_t)(10UL * (F_CPU / FW_TIMER1_CYCLES_PER_COUNT) / tsa_params_baud(line_baud_code));
     tsa_frame_decoder_init(&decoder);
     models::init();
     control::init(params_global, params_channel);

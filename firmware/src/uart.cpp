@@ -289,12 +289,12 @@ inline void put_frame(uint8_t head, uint8_t seq, uint8_t type, const uint8_t *pa
 }
 }  // namespace
 
-bool claim_reply_room(uint8_t n)
+bool claim_reply_room(uint8_t n, uint8_t also_free)
 {
     bool ok;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
-        ok = (uint16_t)((FW_TX_RING_BYTES - 1u) - (uint8_t)(tx_reserved - fw_tx_tail)) >= n;
+        ok = (uint16_t)((FW_TX_RING_BYTES - 1u) - (uint8_t)(tx_reserved - fw_tx_tail)) >= (uint16_t)(n + also_free);
         reply_claim = ok ? n : 0;
     }
     return ok;

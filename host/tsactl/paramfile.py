@@ -113,9 +113,16 @@ def check_block(block: str, values: dict[str, Any], base: dict[str, Any], where:
         name = result.field_name or "?"
         merged = p.unpack_params(block, data)
         f = next((f for f in fields(block) if f.name == name), None)
-        rule = {"TSA_ERR_PARAM": "violates a cross-field rule (limit_min_rev < limit_max_rev, tsa_direction = +-1, "
-                                 "stall_effort_v <= max_effort_v)"}.get(result.status_name, result.status_name)
         rng = f" (allowed {f.min:g}..{f.max:g} {f.unit})".rstrip() if f else ""
+        if result.status_name == "TSA_ERR_PARAM":
+            rule = f"violates a cross-field rule: {name} {p.PARAM_RULES.get(name, '(see tsa/params.h)')}"
+            if name == "telemetry_decimation":
+                pct = p.telemetry_line_percent(merged["tick_period_us"], merged["telemetry_decimation"], merged["baud_code"])
+                rule += (f"; tick_period_us = {merged['tick_period_us']}, baud_code = {merged['baud_code']} "
+                         f"({p.BAUD_RATES.get(int(merged['baud_code']), '?')} baud) would need {pct:.0f} %")
+            rng = ""
+        else:
+            rule = result.status_name
         raise ParamFileError(f"{where} {name} = {merged.get(name)!r}: {rule}{rng}")
     return data
 

@@ -358,6 +358,36 @@ def validate_params(block: str | int, data: bytes) -> ParamCheck:
     return ParamCheck(int(status), int(bad[0]), bid)
 
 
+#: Baud rate of each baud_code (tsa_params_baud).
+BAUD_RATES: dict[int, int] = {code: int(lib.tsa_params_baud(code)) for code in range(256) if lib.tsa_params_baud(code)}
+
+#: Share of the device->host line that telemetry may take (tsa/params.h).
+TELEMETRY_LINE_PERCENT: int = int(lib.TSA_TELEMETRY_LINE_PERCENT)
+
+
+def telemetry_line_percent(tick_period_us: int, decimation: int, baud_code: int) -> float:
+    """Percent of the line at ``baud_code`` that telemetry every ``tick_period_us`` x ``decimation``
+    takes (tsa_params_telemetry_line_percent; 0 when off)."""
+    out = ffi.new("float *")
+    status = int(lib.tsa_params_telemetry_line_percent(int(tick_period_us), int(decimation), int(baud_code), out))
+    if status != 0:
+        raise ValueError(f"telemetry_line_percent: {status_name(status)} for tick_period_us={tick_period_us}, "
+                         f"baud_code={baud_code} (baud codes: 0 = 1 M, 1 = 500 k, 2 = 250 k)")
+    return float(out[0])
+
+
+#: What each field a TSA_ERR_PARAM names must satisfy: the cross-field rules of tsa/params.h.
+PARAM_RULES: dict[str, str] = {
+    "limit_max_rev": "must be above limit_min_rev",
+    "stall_effort_v": "must not exceed max_effort_v",
+    "tsa_direction": "must be -1 or +1",
+    "sps_v_at_225mm": "must differ from sps_v_at_0mm by at least 0.1 V",
+    "telemetry_decimation": (f"telemetry may take at most {TELEMETRY_LINE_PERCENT} % of the device->host line, "
+                             "so that replies still get through: raise telemetry_decimation or tick_period_us, "
+                             "or use a faster baud_code (the device also checks the rate it runs at now)"),
+}
+
+
 #: What a MODEL_CHUNK / MODEL_COMMIT NAK's field names (TSA_MODEL_CHECK_*).
 MODEL_CHECKS: dict[int, str] = {
     int(lib.TSA_MODEL_CHECK_KIND): "unknown model kind",
@@ -378,6 +408,8 @@ def nak_description(nak: Mapping[str, Any]) -> str:
     if fld != NO_FIELD and int(nak["block"]) in PARAM_BLOCKS.values():
         f = param_fields(int(nak["block"]))[fld]
         text += f" in field {f.name!r} (allowed {f.min:g}..{f.max:g} {f.unit})".rstrip()
+        if int(nak["error"]) == int(lib.TSA_ERR_PARAM) and f.name in PARAM_RULES:
+            text += f": {f.name} {PARAM_RULES[f.name]}"
     elif cmd in ("model_chunk", "model_commit") and fld in MODEL_CHECKS:
         text += f" ({MODEL_CHECKS[fld]})"
     elif cmd == "stream_setpoints" and fld == int(lib.TSA_FIELD_MODEL_STAGED):

@@ -3,6 +3,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "tsa/frame.h"
 #include "tsa/messages.h"
 
 #ifdef __AVR__
@@ -261,6 +262,47 @@ tsa_status_t tsa_params_validate(uint8_t block, const void *data, size_t len, ui
             *bad_field = GL_SPS_V_225;
             return TSA_ERR_PARAM;
         }
+        if (tsa_params_telemetry_fits(g.tick_period_us, g.telemetry_decimation, g.baud_code) != TSA_OK) {
+            *bad_field = TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION;
+            return TSA_ERR_PARAM;
+        }
+    }
+    return TSA_OK;
+}
+
+tsa_status_t tsa_params_telemetry_fits(uint16_t tick_period_us, uint16_t decimation, uint8_t baud_code)
+{
+    /* In integers, so that exactly TSA_TELEMETRY_LINE_PERCENT passes: frame_bits / period_us <=
+     * percent / 100 x baud / 1e6, i.e. period_us >= frame_bits x 1e5 / (percent x kbaud). */
+    uint32_t kbaud = tsa_params_baud(baud_code) / 1000u;
+    uint32_t frame_bits = (uint32_t)((sizeof(tsa_msg_telemetry_t) + TSA_FRAME_OVERHEAD) * 10u);
+    uint32_t per = (uint32_t)TSA_TELEMETRY_LINE_PERCENT * kbaud;
+    uint32_t min_period_us;
+    if (kbaud == 0 || tick_period_us == 0) {
+        return TSA_ERR_RANGE;
+    }
+    if (decimation == 0) {
+        return TSA_OK;
+    }
+    min_period_us = (frame_bits * 100000u + per - 1u) / per;
+    return (uint32_t)tick_period_us * decimation >= min_period_us ? TSA_OK : TSA_ERR_PARAM;
+}
+
+tsa_status_t tsa_params_telemetry_line_percent(uint16_t tick_period_us, uint16_t decimation, uint8_t baud_code,
+                                               float *percent)
+{
+    uint32_t baud = tsa_params_baud(baud_code);
+    if (percent == NULL) {
+        return TSA_ERR_NULL;
+    }
+    *percent = 0.0f;
+    if (baud == 0 || tick_period_us == 0) {
+        return TSA_ERR_RANGE;
+    }
+    if (decimation != 0) {
+        /* bits a second over bits the line carries a second, in percent */
+        float frame_bits = (float)((sizeof(tsa_msg_telemetry_t) + TSA_FRAME_OVERHEAD) * 10u);
+        *percent = 100.0f * frame_bits * 1e6f / ((float)tick_period_us * (float)decimation * (float)baud);
     }
     return TSA_OK;
 }

@@ -10,7 +10,9 @@
  * then cross-field rules -> TSA_ERR_PARAM naming the later field of the pair:
  *   channel: limit_min_rev < limit_max_rev; tsa_direction is -1 or +1;
  *            stall_effort_v <= max_effort_v;
- *   global:  |sps_v_at_225mm - sps_v_at_0mm| >= 0.1 V (the sensor's span). */
+ *   global:  |sps_v_at_225mm - sps_v_at_0mm| >= 0.1 V (the sensor's span);
+ *            telemetry (tick_period_us x telemetry_decimation) takes at most
+ *            TSA_TELEMETRY_LINE_PERCENT of the line at baud_code (names telemetry_decimation). */
 #ifndef TSA_PARAMS_H
 #define TSA_PARAMS_H
 
@@ -119,6 +121,21 @@ tsa_status_t tsa_params_validate(uint8_t block, const void *data, size_t len, ui
 
 /* The baud rate of a baud code (0 for an unknown code). */
 uint32_t tsa_params_baud(uint8_t baud_code);
+
+/* Telemetry may take at most this share of the device->host line, so command replies always get
+ * the rest: with a line full of telemetry the device could never answer again (1 kHz telemetry at
+ * 250 kbaud needs 260 %; saved, that locked the host out after every reset). */
+#define TSA_TELEMETRY_LINE_PERCENT 80
+/* Index of telemetry_decimation in the global block (the field a line-share refusal names). */
+#define TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION 2
+/* *percent: the share of the line at baud_code (8N1, 10 bits a byte) that a telemetry frame every
+ * tick_period_us x decimation takes; 0 for decimation 0 (off). TSA_ERR_RANGE for an unknown baud
+ * code or a zero tick period. */
+tsa_status_t tsa_params_telemetry_line_percent(uint16_t tick_period_us, uint16_t decimation, uint8_t baud_code,
+                                               float *percent);
+/* TSA_OK when that share is at most TSA_TELEMETRY_LINE_PERCENT (exactly, in integers), TSA_ERR_PARAM
+ * when above, TSA_ERR_RANGE for an unknown baud code or a zero tick period. */
+tsa_status_t tsa_params_telemetry_fits(uint16_t tick_period_us, uint16_t decimation, uint8_t baud_code);
 
 #ifdef __cplusplus
 }
