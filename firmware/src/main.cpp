@@ -692,8 +692,11 @@ bool service_one()
 uint8_t telemetry_room_wanted()
 {
     const uint8_t frame_bytes = sizeof(tsa_msg_telemetry_t) + TSA_FRAME_OVERHEAD;
-    uint32_t sent_until_then = control::counts_to_next_telemetry() / line_counts_per_byte;
-    return sent_until_then >= frame_bytes ? 0 : (uint8_t)(frame_bytes - sent_until_then);
+    uint32_t counts = control::counts_to_next_telemetry();
+    if (counts >= (uint32_t)frame_bytes * line_counts_per_byte) {
+        return 0;  // the usual case, without a division (each main-loop pass asks)
+    }
+    return (uint8_t)(frame_bytes - (uint16_t)counts / line_counts_per_byte);
 }
 
 uint16_t reply_room_wanted() { return TSA_FRAME_MAX_BYTES + telemetry_room_wanted(); }
