@@ -387,7 +387,10 @@ def test_plant_selection_and_clear_errors(rig: SimulatedBoard) -> None:
     rig.set_plant(1, "motor_tsa")
     assert rig.set_analog("adc0")["volts_now"] == pytest.approx(finger0_V, abs=1e-7)  # printed to 9 digits
     params = rig.set_plant(1, "tcs")
-    assert params["load_g"] == 800 and rig.shaft_turns(1) == pytest.approx(2.0)
+    # The TCS plant takes over the shaft at 2 turns; its 800 g load then back-drives the coasting
+    # motor while simulated time runs until the next command (2.6e-6 turns after 2 ms, 1.6e-4
+    # after 0.1 s; 8.9e-6 in a CI run on a loaded machine, beyond approx's default 2e-6).
+    assert params["load_g"] == 800 and rig.shaft_turns(1) == pytest.approx(2.0, abs=1e-3)
     assert rig.plant_channel("tcs") == 1  # the first TCS channel
     rig.set_plant(1, "motor_tsa")
     assert rig.plant_channel("tcs") == TCS
