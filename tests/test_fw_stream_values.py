@@ -61,7 +61,10 @@ def test_streamed_turns_become_the_counts_lrintf_gives_clamped_to_the_limits() -
     require_sim()
     values = _values(np.random.default_rng(11))
     expected = _expected_counts(values)
-    with SimulatedBoard(elf=FW_ELF) as board:
+    # Rows go 5 to a frame, one frame per reply: a host stalled on a loaded machine for more than
+    # the 40 ms a frame plays would underrun the stream (a fresh-clone CI run with a busy loop beside
+    # it held row 4 for a tick). host_lead_s pauses simulated time instead.
+    with SimulatedBoard(elf=FW_ELF, host_lead_s=0.01) as board:
         link = FwLink(board)
         link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 1})
         for c, cpr in enumerate(CPRS):
@@ -72,7 +75,8 @@ def test_streamed_turns_become_the_counts_lrintf_gives_clamped_to_the_limits() -
             link.call("stream_setpoints", rows=5, mask=0xF, first_row=i, value=values[i : i + 5].tolist())
         # channel 3 left out of the mask while still streaming: its column plays 0 turns
         link.call("stream_setpoints", rows=5, mask=0x7, first_row=ROWS, value=values[:5].tolist())
-        link.wait_sim(0.4)
+        board.wait_sim_time(0.4)  # runs while the host sends nothing (FwLink.wait_sim would not)
+        link.pump()
         st = link.status()
         link.close()
     played = _played(link.telemetry, expected[0].tolist(), ROWS + 5)
