@@ -368,7 +368,8 @@ int board_select_plant(board_t *b, int c, const char *kind) {
     ch->ops->truth(ch->plant, t);
     omega = t[PLANT_TRUTH_OMEGA_RAD_S];
     int known = !strcmp(kind, "motor_tsa") || !strcmp(kind, "finger") || !strcmp(kind, "tcs") || !strcmp(kind, "arm") ||
-                !strcmp(kind, "compliant") || !strcmp(kind, "scp") || !strcmp(kind, "bicep");
+                !strcmp(kind, "compliant") || !strcmp(kind, "scp") || !strcmp(kind, "bicep") ||
+                !strcmp(kind, "scp_tcs");
     if (!known) return -1;
     if (!strcmp(kind, "arm") && c >= BOARD_ARM_CHANNELS) return -2;
     if (ch->ops == &plant_arm_channel_ops) plant_arm_detach(&b->arm, c);
@@ -402,6 +403,11 @@ int board_select_plant(board_t *b, int c, const char *kind) {
         plant_bicep_take_shaft(&ch->bicep, theta, omega);
         ch->ops = &plant_bicep_ops;
         ch->plant = &ch->bicep;
+    } else if (strcmp(kind, "scp_tcs") == 0) {
+        plant_scp_tcs_init(&ch->scp_tcs);
+        plant_scp_tcs_take_shaft(&ch->scp_tcs, theta, omega);
+        ch->ops = &plant_scp_tcs_ops;
+        ch->plant = &ch->scp_tcs;
     } else {
         plant_arm_attach(&b->arm, &ch->arm_channel, c, theta, omega);
         ch->ops = &plant_arm_channel_ops;

@@ -12,6 +12,7 @@
 #include "plant_arm.h"
 #include "plant_compliant.h"
 #include "plant_bicep.h"
+#include "plant_scp_tcs.h"
 #include "sim_avr.h"
 
 #define BOARD_CHANNELS 4
@@ -49,6 +50,7 @@ typedef struct {
     plant_compliant_t compliant;   /* storage of the compliant TSA kind (ch. 4) */
     plant_scp_t scp;               /* storage of the SCP heater kind */
     plant_bicep_t bicep;           /* storage of the robotic bicep kind (a TCS lifting a forearm) */
+    plant_scp_tcs_t scp_tcs;       /* storage of the compliant SCP TCS kind (motor-twisted, self-sensing) */
     plant_arm_channel_t arm_channel; /* view of the board's arm (channels 0..2) */
     pwm_pin_t in1, in2;
     driver_g2_t g2;                /* the driver on the pins: DRV8871 (default) or a Pololu G2 */
@@ -106,8 +108,8 @@ double board_sim_time_s(const board_t *b);
 double board_pin_duty(const board_t *b, const pwm_pin_t *pin);
 void board_truth_sample(board_t *b);
 /* Plant kinds a channel can have: "motor_tsa" (default), "finger", "tcs", "arm" (channels 0..2),
- * "compliant" (ch. 4; the HX711 reads the first such channel), "scp" (a heater channel), "bicep". */
-#define BOARD_PLANT_KINDS "motor_tsa, finger, tcs, arm, compliant, scp, bicep"
+ * "compliant" (ch. 4; the HX711 reads the first such channel), "scp" (a heater channel), "bicep", "scp_tcs" (a motor-twisted SCP TCS). */
+#define BOARD_PLANT_KINDS "motor_tsa, finger, tcs, arm, compliant, scp, bicep, scp_tcs"
 #define BOARD_ARM_CHANNELS ARM_TSAS
 /* Gives channel c a plant of `kind`; the new plant takes over the shaft angle and speed (the
  * encoder count stays continuous). 0, -1 when the kind is unknown, -2 for "arm" on a channel

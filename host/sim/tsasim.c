@@ -264,6 +264,13 @@ static double scp_sense_volts(void *ctx, const board_t *b) {
     return ch->ops == &plant_scp_ops ? plant_scp_sense_volts(&ch->scp) : 0.0;
 }
 
+/* A compliant SCP TCS channel's divider voltage (0 V once the channel has another plant). */
+static double scp_tcs_sense_volts(void *ctx, const board_t *b) {
+    (void)b;
+    channel_t *ch = ctx;
+    return ch->ops == &plant_scp_tcs_ops ? plant_scp_tcs_sense_volts(&ch->scp_tcs) : 0.0;
+}
+
 static int select_plant(int c, const char *kind, char *err, size_t err_len) {
     int rc = board_select_plant(&S.board, c, kind);
     if (rc == -2) {
@@ -289,6 +296,12 @@ static int select_plant(int c, const char *kind, char *err, size_t err_len) {
         analog_source_t *sense = &S.analog.adc[(int)ch->scp.sp.sense_adc_pin];
         sense->mode = ANALOG_CALLBACK;
         sense->fn = scp_sense_volts;
+        sense->ctx = ch;
+    }
+    if (ch->ops == &plant_scp_tcs_ops) { /* its second sensor: the divider on an ADC pin */
+        analog_source_t *sense = &S.analog.adc[(int)ch->scp_tcs.sp.sense_adc_pin];
+        sense->mode = ANALOG_CALLBACK;
+        sense->fn = scp_tcs_sense_volts;
         sense->ctx = ch;
     }
     return 0;

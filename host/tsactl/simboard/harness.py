@@ -29,7 +29,7 @@ from tsactl.native.rig import RIG
 
 CHANNELS = 4
 DEFAULT_ELF = Path("build/firmware/tsa_firmware.elf")
-PLANT_KINDS = ("motor_tsa", "finger", "tcs", "arm", "compliant", "scp", "bicep")
+PLANT_KINDS = ("motor_tsa", "finger", "tcs", "arm", "compliant", "scp", "bicep", "scp_tcs")
 #: The rig's layout (tsa/rig.h): the soft finger (angle sensor on an ADC pin) and the TCS (length
 #: sensor on an ADS1115 input) on their channels; the other channels keep the motor + TSA plant.
 RIG_PLANTS: dict[int, str] = RIG.plants
