@@ -127,6 +127,12 @@ def open_session(port: str | None, sim: bool, load_g: float, string_seed: int, c
             from tsactl.experiments.scp import session_settings  # noqa: PLC0415
 
             finger = session_settings()
+        if plant == "scp_tcs":
+            from tsactl.experiments.scp_tcs import ADC0_SENSE_PARAMS  # noqa: PLC0415
+            from tsactl.experiments.scp_tcs import session_settings as scp_tcs_settings  # noqa: PLC0415
+
+            finger = scp_tcs_settings()
+            board.set_params("global", ADC0_SENSE_PARAMS)  # ADC0 reads the string's resistance divider
         if plant == "bicep":
             from tsactl.experiments.bicep import pot_params  # noqa: PLC0415
 

@@ -95,3 +95,97 @@ def scp_identify_cmd(out_dir: Path, step_v: float, hold_s: float, tracking_point
     click.echo(f"summary: {out_dir / 'scp_identify.json'}; plot: {png}")
     click.echo(pacing_text(report))
     check_underruns(report, allow)
+
+
+@experiment.command("scp-tcs")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("build/scp-tcs"),
+              show_default=True, help="Directory for the log, the JSON summary and the plot.")
+@click.option("--max-turns", type=click.FloatRange(1, 200), default=38.7, show_default=True,
+              help="Peak of each cycle, turns (the TCS protocols' default peak, 1.3 below the channel's 40-turn limit).")
+@click.option("--rate", "rate_rev_s", type=click.FloatRange(0.01, 20), default=1.0, show_default=True,
+              help="Speed, rev/s.")
+@click.option("--cycles", type=click.IntRange(2, 100), default=4, show_default=True,
+              help="Cycles (the last --validation-cycles validate the self-sensing, the others fit it).")
+@click.option("--validation-cycles", type=click.IntRange(1, 50), default=1, show_default=True)
+@click.option("--hold-s", type=click.FloatRange(0, 120), default=3.0, show_default=True,
+              help="Hold at the peak and at zero (the resistance's transient decays).")
+@click.option("--length-mm", type=float, default=None,
+              help="Rig: the hanging untwisted actuator's length, the strain's reference (--sim: the simulator's).")
+@click.option("--sense-ohm", type=float, default=68.0, show_default=True, help="Rig: the divider's sense resistor.")
+@click.option("--sense-gain", type=float, default=1.0, show_default=True, help="Rig: the sense amplifier's gain.")
+@click.option("--excitation-v", "excitation_V", type=float, default=5.0, show_default=True,
+              help="Rig: the divider's excitation voltage.")
+@click.option("--from-log", "from_log", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="Re-analyse this log (its sidecar gives the rig) instead of running; no board.")
+@_json_option
+@session_options
+@experiment_errors
+def scp_tcs_cmd(out_dir: Path, max_turns: float, rate_rev_s: float, cycles: int, validation_cycles: int, hold_s: float,
+                length_mm: float | None, sense_ohm: float, sense_gain: float, excitation_V: float,
+                from_log: Path | None, as_json: bool, **kw: Any) -> None:
+    """Compliant SCP TCS (ch. 5.3.4, Fig. 5.7): a 6-ply SCP string pair under 200 g twisted by the motor
+    through the twisting and coiling phases for --cycles cycles; strain per phase (the coiling onset
+    from the length trace), the transition of each untwisting stroke, the resistance-strain relation
+    fitted on the first cycles and the strain self-sensed from the resistance alone on the last."""
+    from tsactl.experiments import ExperimentError  # noqa: PLC0415
+    from tsactl.experiments import scp_tcs  # noqa: PLC0415
+
+    quiet = kw.pop("quiet") or as_json
+    allow = kw.pop("allow_underruns")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    report: dict[str, Any] = {"runs": [], "underruns_total": 0, "move_underruns": 0}
+    if from_log is not None:
+        rig = (scp_tcs.DividerRig(sense_ohm, sense_gain, excitation_V, length_mm) if length_mm is not None else None)
+        r = scp_tcs.from_log(from_log, rig=rig)
+        log, where = from_log, f"log {from_log}"
+    else:
+        ctx = click.get_current_context()
+        if ctx.get_parameter_source("load_g") == click.core.ParameterSource.DEFAULT:
+            kw["load_g"] = scp_tcs.SEED_SCP_TCS["load_g"]
+        skw = _session_kwargs(kw)
+        load = skw["load_g"]
+        with open_session(**skw, plant="scp_tcs") as session:
+            if session.sim is not None:
+                session.sim.set_params(session.channel - 1, load_g=load)
+                rig = scp_tcs.DividerRig.from_sim(session.sim, session.channel)
+                session.board.set_params("channel", {"limit_max_rev": max(max_turns + 0.5, float(
+                    session.channel_params["limit_max_rev"]))}, channel=session.channel)
+            else:
+                if length_mm is None:
+                    raise ExperimentError("on a rig give --length-mm (the hanging actuator's length: the strain's reference)")
+                rig = scp_tcs.DividerRig(sense_ohm, sense_gain, excitation_V, length_mm)
+            from tsactl.experiments import check_within_max_turns  # noqa: PLC0415
+
+            check_within_max_turns(session, max_turns, "--max-turns")
+            if not quiet:
+                click.echo(f"SCP TCS: {cycles} cycles 0 -> {max_turns:g} turns at {rate_rev_s:g} rev/s", err=True)
+            r, log = scp_tcs.run(session, out_dir, rig=rig, peak_turns=max_turns, rate_rev_s=rate_rev_s, cycles=cycles,
+                                 hold_s=hold_s, validation_cycles=validation_cycles)
+            if session.sim is not None:  # the sidecar keeps the truth for --from-log
+                side = Path(str(log) + ".json")
+                meta = json.loads(side.read_text())
+                meta["simulated_truth"] = r.truth
+                side.write_text(json.dumps(meta, indent=1, default=str) + "\n")
+            where = "simulated board" if session.sim is not None else "board"
+            report = run_report(session)
+    png = scp_tcs.plot(r, log, out_dir / "scp_tcs.png")
+    summary = {**r.summary(), "source": where, "log": str(log), "plot": str(png),
+               "plant_differs_from_model": "simulated" in where or "truth_strain_pct" in str(r.truth), **report}
+    (out_dir / "scp_tcs.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
+    if as_json:
+        click.echo(json.dumps(summary, indent=1, default=str))
+    else:
+        click.echo(f"compliant SCP TCS (ch. 5.3.4) on the {where}: {len(r.cycles)} cycles, fit on {r.fit_cycles}")
+        click.echo(f"{'figure':<66} {'ours':>22} {'dissertation':>14}")
+        for name, ours, seed in scp_tcs.table(r):
+            click.echo(f"{name:<66} {ours:>22} {seed:>14}")
+        f = r.fit
+        click.echo(f"R = ({f.coef[0]:.3f} + {f.coef[1]:.4f} s + {f.coef[2]:.2e} s^2)(1 + {f.coef[3]:.4f} D/100) ohm "
+                   f"(s strain %, D turns travelled); sd {', '.join(f'{x:.2g}' for x in f.coef_std)}; "
+                   f"one ADC code = {r.resistance_resolution_ohm:.3f} ohm")
+        if r.truth:
+            click.echo("simulator truth: " + json.dumps(r.truth, default=str))
+        click.echo(f"log: {log}; summary: {out_dir / 'scp_tcs.json'}; plot: {png}")
+        if report["runs"]:
+            click.echo(pacing_text(report))
+    check_underruns(report, allow)
