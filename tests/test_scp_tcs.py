@@ -16,7 +16,7 @@ from tsactl.cli import main
 from tsactl.device.board import Board
 from tsactl.experiments import ExperimentError, FullTelemetryBuffer, decode_field
 from tsactl.experiments.scp_tcs import (ADC0_SENSE_PARAMS, ADC_V_PER_CODE, SENSE_FIELD, SENSE_UNITS_PER_V, DividerRig,
-                                        check_sense_reading, fit_resistance)
+                                        check_sense_reading, fit_decays, fit_resistance, hold_segments)
 from tsactl.simboard.harness import SimulatedBoard
 
 from fwutil import FW_ELF, require_sim
@@ -38,6 +38,23 @@ def test_fit_recovers_a_known_resistance_strain_relation_with_creep() -> None:
     # the inverse gives the strain back from the noise-free resistance
     est = fit.strain_from_resistance(r, travel)
     assert np.max(np.abs(est - strain)) < 0.3
+
+
+def test_decay_fit_finds_a_known_transient_in_the_holds() -> None:
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 40, 0.016)
+    setpoint = np.interp(t, [0, 5, 15, 20, 30, 40], [0, 30, 30, 0, 0, 0])  # holds 5-15 s and 20-40 s
+    r = np.full(t.size, 70.0)
+    for start, amp in ((5.0, -2.0), (20.0, 1.5)):
+        after = t >= start
+        r[after] += amp * np.exp(-(t[after] - start) / 2.5) * (t[after] < start + 10 if start == 5.0 else 1)
+    quantised = np.round((r + rng.normal(0, 0.05, t.size)) / 0.27) * 0.27
+    holds = hold_segments(t, setpoint)
+    assert [round(float(t[h][0]), 1) for h in holds] == [5.0, 20.0]
+    decays = fit_decays(t, setpoint, quantised, holds)
+    assert [d.amplitude_ohm for d in decays] == pytest.approx([-2.0 * np.exp(-0.1 / 2.5), 1.5 * np.exp(-0.1 / 2.5)],
+                                                               abs=0.15)
+    assert [d.tau_s for d in decays] == pytest.approx([2.5, 2.5], rel=0.15)
 
 
 def test_a_missing_open_or_shorted_resistance_sensor_is_a_clear_error() -> None:
@@ -105,6 +122,12 @@ def test_experiment_shortened_on_the_simulated_board_finds_the_plants_phases(tmp
     code = s["resistance_resolution_ohm"]
     assert abs(truth["resistance_read_minus_true_ohm"]["mean"]) < code
     assert truth["resistance_read_minus_true_ohm"]["max_abs"] < 4 * code
+    # the strain read (SPS-L225-HALS, 0.14 mm steps) is the plant's at every hold
+    log = np.genfromtxt(out / "scp_tcs.csv", delimiter=",", names=True)
+    held = np.concatenate([[False], np.abs(np.diff(log["turns"])) < 1e-9])
+    read = 100.0 * log["contraction_mm"][held] / s["rig"]["length_mm"]
+    assert held.sum() > 100
+    assert np.max(np.abs(read - log["truth_strain_pct"][held])) <= 100.0 * 0.14 / s["rig"]["length_mm"] + 0.01
     # self-sensing on the validation cycle: the strain from the resistance within a few % of the truth
     v = s["validation"]
     assert v["vs_truth"]["rms_pct"] < 5.0 and v["vs_measured"]["rms_pct"] < 5.0

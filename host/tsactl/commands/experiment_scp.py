@@ -107,8 +107,9 @@ def scp_identify_cmd(out_dir: Path, step_v: float, hold_s: float, tracking_point
 @click.option("--cycles", type=click.IntRange(2, 100), default=4, show_default=True,
               help="Cycles (the last --validation-cycles validate the self-sensing, the others fit it).")
 @click.option("--validation-cycles", type=click.IntRange(1, 50), default=1, show_default=True)
-@click.option("--hold-s", type=click.FloatRange(0, 120), default=3.0, show_default=True,
-              help="Hold at the peak and at zero (the resistance's transient decays).")
+@click.option("--hold-s", type=click.FloatRange(0, 120), default=8.0, show_default=True,
+              help="Hold at the peak and at zero (the resistance's transient decays; its time constant is "
+                   "found from holds at least as long).")
 @click.option("--length-mm", type=float, default=None,
               help="Rig: the hanging untwisted actuator's length, the strain's reference (--sim: the simulator's).")
 @click.option("--sense-ohm", type=float, default=68.0, show_default=True, help="Rig: the divider's sense resistor.")

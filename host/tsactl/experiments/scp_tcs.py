@@ -151,6 +151,57 @@ def fit_resistance(strain_pct: FloatArray, resistance_ohm: FloatArray, travel_tu
 
 
 @dataclass
+class HoldDecay:
+    start_s: float
+    turns: float
+    amplitude_ohm: float   # R(t) = R_inf + A exp(-(t - start) / tau) over the hold
+    tau_s: float
+    final_ohm: float
+    span_s: float          # the fitted part of the hold: a tau well beyond it is not identified
+
+
+def hold_segments(time_s: FloatArray, setpoint_turns: FloatArray, min_s: float = 0.8) -> list[slice]:
+    """Runs of rows whose setpoint stays put for at least ``min_s`` (the protocol's holds)."""
+    t, sp = np.asarray(time_s, float), np.asarray(setpoint_turns, float)
+    moving = np.concatenate([[True], np.abs(np.diff(sp)) > 1e-6])
+    starts = np.flatnonzero(moving)
+    out = []
+    for a, b in zip(starts, np.append(starts[1:], t.size)):
+        if b - a > 2 and t[b - 1] - t[a] >= min_s:
+            out.append(slice(int(a), int(b)))
+    return out
+
+
+def fit_decays(time_s: FloatArray, turns: FloatArray, resistance_ohm: FloatArray, holds: list[slice],
+               settle_s: float = 0.1) -> list[HoldDecay]:
+    """An exponential decay fitted to the resistance over each hold (``scipy.optimize.curve_fit``),
+    from ``settle_s`` after the hold starts (the shaft has stopped); holds it cannot fit are left out."""
+    from scipy.optimize import curve_fit  # noqa: PLC0415
+
+    out = []
+    for h in holds:
+        t, r = np.asarray(time_s, float)[h], np.asarray(resistance_ohm, float)[h]
+        keep = (t >= t[0] + settle_s) & np.isfinite(r)
+        t, r = t[keep], r[keep]
+        if t.size < 10:
+            continue
+        t0, span = float(t[0]), float(t[-1] - t[0])
+        a0 = float(np.median(r[:5]) - np.median(r[-5:]))
+
+        def model(x: FloatArray, r_inf: float, amp: float, tau: float) -> FloatArray:
+            return r_inf + amp * np.exp(-(x - t0) / tau)
+
+        try:
+            popt, _ = curve_fit(model, t, r, p0=[float(np.median(r[-5:])), a0, max(span / 3, 0.05)],
+                                bounds=([-np.inf, -np.inf, 0.02], [np.inf, np.inf, 100.0 * max(span, 0.1)]))
+        except (RuntimeError, ValueError):
+            continue
+        out.append(HoldDecay(t0, float(np.median(np.asarray(turns, float)[h])), float(popt[1]), float(popt[2]),
+                             float(popt[0]), span))
+    return out
+
+
+@dataclass
 class PhaseStrain:
     cycle: int
     onset_turns: float | None
@@ -170,7 +221,17 @@ class ScpTcsResult:
     rig: DividerRig
     resistance_resolution_ohm: float
     creep_ohm_per_cycle: float | None
+    decays: list[HoldDecay] = field(default_factory=list)
     truth: dict[str, Any] = field(default_factory=dict)
+
+    def identified_decays(self, min_amplitude_ohm: float) -> list[HoldDecay]:
+        return [d for d in self.decays if abs(d.amplitude_ohm) >= min_amplitude_ohm and d.tau_s <= d.span_s]
+
+    def decay_tau_s(self, min_amplitude_ohm: float) -> float | None:
+        """Median decay time constant of the holds whose transient exceeds ``min_amplitude_ohm`` and
+        whose fit is identified (tau at most the fitted span: a longer decay looks like a line)."""
+        taus = [d.tau_s for d in self.identified_decays(min_amplitude_ohm)]
+        return float(np.median(taus)) if taus else None
 
     def mean_std(self, name: str) -> tuple[float, float]:
         v = np.array([getattr(c, name) for c in self.cycles if getattr(c, name) is not None], float)
@@ -185,7 +246,9 @@ class ScpTcsResult:
                 "transition_turns": [tr, trs], "cycles": [asdict(c) for c in self.cycles], "fit": asdict(self.fit),
                 "fit_cycles": self.fit_cycles, "validation": self.validation, "rig": asdict(self.rig),
                 "resistance_resolution_ohm": self.resistance_resolution_ohm,
-                "creep_ohm_per_cycle": self.creep_ohm_per_cycle, "dissertation": SEED_SCP_TCS, "truth": self.truth}
+                "creep_ohm_per_cycle": self.creep_ohm_per_cycle, "decays": [asdict(d) for d in self.decays],
+                "decay_tau_s": self.decay_tau_s(self.resistance_resolution_ohm),
+                "dissertation": SEED_SCP_TCS, "truth": self.truth}
 
 
 def _validation_errors(est: FloatArray, ref: FloatArray) -> dict[str, float]:
@@ -198,7 +261,8 @@ def _validation_errors(est: FloatArray, ref: FloatArray) -> dict[str, float]:
 
 
 def analyse(time_s: FloatArray, turns: FloatArray, contraction_mm: FloatArray, sense_V: FloatArray, rig: DividerRig,
-            *, validation_cycles: int = 1, truth_strain_pct: FloatArray | None = None) -> ScpTcsResult:
+            *, validation_cycles: int = 1, truth_strain_pct: FloatArray | None = None,
+            setpoint_turns: FloatArray | None = None) -> ScpTcsResult:
     """Strain per phase, transitions, the resistance fit and the self-sensing validation (module doc)."""
     t, th, c, v = (np.asarray(a, float) for a in (time_s, turns, contraction_mm, sense_V))
     check_sense_reading(v, rig)
@@ -235,13 +299,15 @@ def analyse(time_s: FloatArray, turns: FloatArray, contraction_mm: FloatArray, s
     starts = np.array([float(np.nanmedian(resistance[f.start:f.start + 5])) for f, _ in cyc])
     creep = float(np.polyfit(np.arange(starts.size), starts, 1)[0]) if starts.size >= 2 else None
     res_ohm = float(np.nanmedian(resistance))
-    return ScpTcsResult(phases, fit, len(cyc) - validation_cycles, validation, rig, rig.resolution_ohm(res_ohm), creep)
+    decays = fit_decays(t, th, resistance, hold_segments(t, setpoint_turns)) if setpoint_turns is not None else []
+    return ScpTcsResult(phases, fit, len(cyc) - validation_cycles, validation, rig, rig.resolution_ohm(res_ohm), creep,
+                        decays)
 
 
 def cycle_trajectory(peak_turns: float, rate_rev_s: float, cycles: int, hold_s: float, channel: int) -> Trajectory:
-    """Cycles 0 -> peak (held ``hold_s``: the transient decays) -> 0 (held) at ``rate_rev_s``."""
+    """A hold at 0, then cycles 0 -> peak (held ``hold_s``: the transient decays) -> 0 (held) at ``rate_rev_s``."""
     ramp = peak_turns / rate_rev_s
-    t, x = [0.0], [0.0]
+    t, x = [0.0, hold_s], [0.0, 0.0]  # a hold first: the untwisted resistance before any move
     for _ in range(cycles):
         for target in (peak_turns, 0.0):
             t += [t[-1] + ramp, t[-1] + ramp + hold_s]
@@ -279,7 +345,7 @@ def run(session: TcsSession, out_dir: Path, *, rig: DividerRig, peak_turns: floa
     rec.meta["validation_cycles"] = validation_cycles
     path = rec.write(out_dir / "scp_tcs.csv")
     result = analyse(rec.time_s, rec.turns, rec.contraction_mm, sense_V, rig, validation_cycles=validation_cycles,
-                     truth_strain_pct=rec.extra.get("truth_strain_pct"))
+                     truth_strain_pct=rec.extra.get("truth_strain_pct"), setpoint_turns=rec.setpoint_turns)
     if session.sim is not None:
         result.truth = truth_figures(session.sim.plant_params(session.channel - 1), rec)
     return result, path
@@ -289,7 +355,8 @@ def truth_figures(params: dict[str, float], rec: Recording | None = None, column
                   ) -> dict[str, Any]:
     """The simulated string's ground truth beside what the analysis found (never read by it)."""
     out: dict[str, Any] = {k: params[k] for k in ("coil_onset_turns", "transition_turns", "full_coiling_turns",
-                                                   "onset_strain_pct", "load_g") if k in params}
+                                                   "onset_strain_pct", "load_g", "transient_tau_s",
+                                                   "creep_per_100_turns") if k in params}
     cols = columns if columns is not None else (rec.extra if rec is not None else {})
     if "truth_resistance_ohm" in cols and "resistance_ohm" in cols:
         d = np.asarray(cols["resistance_ohm"]) - np.asarray(cols["truth_resistance_ohm"])
@@ -316,7 +383,8 @@ def from_log(path: Path, *, rig: DividerRig | None = None, validation_cycles: in
     vc = validation_cycles if validation_cycles is not None else int(side.get("validation_cycles", 1))
     truth = data["truth_strain_pct"] if "truth_strain_pct" in names else None
     result = analyse(data["time_s"], data["turns"], data["contraction_mm"], data["sense_V"], rig,
-                     validation_cycles=vc, truth_strain_pct=truth)
+                     validation_cycles=vc, truth_strain_pct=truth,
+                     setpoint_turns=data["setpoint_turns"] if "setpoint_turns" in names else None)
     if "truth_strain_pct" in names:
         cols = {n: data[n] for n in names}
         result.truth = truth_figures(side.get("simulated_truth", {}), columns=cols)
@@ -332,6 +400,15 @@ def table(result: ScpTcsResult) -> list[tuple[str, str, str]]:
             ("resistance fit RMS / max (first cycles)", f"{f.rms_ohm:.3f} / {f.max_abs_ohm:.3f} ohm", "-"),
             ("self-sensed strain, validation cycle: RMS / max vs measured",
              f"{v['rms_pct']:.2f} / {v['max_abs_pct']:.2f} %", "- (correlation only)")]
+    tau = result.decay_tau_s(result.resistance_resolution_ohm)
+    big = result.identified_decays(result.resistance_resolution_ohm)
+    rows.append(("resistance transient after a move: decay time constant (holds)",
+                 "none identified (1 code, tau <= hold)" if tau is None else
+                 f"{tau:.2f} s ({len(big)} holds, {min(abs(d.amplitude_ohm) for d in big):.2f}-"
+                 f"{max(abs(d.amplitude_ohm) for d in big):.2f} ohm)", "decays seen, no values"))
+    rows.append(("resistance creep (untwisted, per cycle) / fitted k",
+                 f"{result.creep_ohm_per_cycle or float('nan'):+.3f} ohm / {result.fit.coef[3]:.4f} per 100 turns",
+                 "'mild creep'"))
     if "vs_truth" in result.validation:
         w = result.validation["vs_truth"]
         rows.append(("self-sensed strain, validation cycle: RMS / max vs simulator truth",
