@@ -68,6 +68,20 @@ def test_a_missing_open_or_shorted_resistance_sensor_is_a_clear_error() -> None:
     check_sense_reading(np.full(50, 2.5), rig)  # a string of about Rs
 
 
+def test_the_command_refuses_a_log_whose_resistance_sensor_reads_open(tmp_path: Path) -> None:
+    t = np.arange(0, 20, 0.016)
+    turns = np.interp(t, [0, 5, 10, 15, 20], [0, 30, 0, 30, 0])
+    log = tmp_path / "open.csv"
+    cols = [t, turns, 0.5 * turns, turns, np.zeros_like(t), np.zeros_like(t)]  # ADC0 at 0 V: the divider open
+    np.savetxt(log, np.column_stack(cols), delimiter=",", comments="",
+               header="time_s,turns,contraction_mm,setpoint_turns,effort_V,sense_V")
+    (tmp_path / "open.csv.json").write_text(json.dumps({"rig": {"sense_ohm": 68.0, "sense_gain": 1.0,
+                                                                 "excitation_V": 5.0, "length_mm": 220.0}}))
+    r = CliRunner().invoke(main, ["experiment", "scp-tcs", "--from-log", str(log), "--out", str(tmp_path / "o")])
+    assert r.exit_code != 0
+    assert "divider is open" in r.output
+
+
 def _sense_volts(dev: Board) -> np.ndarray:
     raw = dev.telemetry()[SENSE_FIELD]
     return decode_field(SENSE_FIELD, raw) / SENSE_UNITS_PER_V

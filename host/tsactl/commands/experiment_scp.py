@@ -171,7 +171,7 @@ def scp_tcs_cmd(out_dir: Path, max_turns: float, rate_rev_s: float, cycles: int,
             report = run_report(session)
     png = scp_tcs.plot(r, log, out_dir / "scp_tcs.png")
     summary = {**r.summary(), "source": where, "log": str(log), "plot": str(png),
-               "plant_differs_from_model": "simulated" in where or "truth_strain_pct" in str(r.truth), **report}
+               "plant_differs_from_model": bool(r.truth), **report}  # a simulated string's truth: another model
     (out_dir / "scp_tcs.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
     if as_json:
         click.echo(json.dumps(summary, indent=1, default=str))
