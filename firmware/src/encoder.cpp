@@ -11,42 +11,104 @@ volatile int16_t counts[TSA_NUM_CHANNELS];  // wrap freely; the tick takes diffe
 volatile uint32_t error_counts[TSA_NUM_CHANNELS];
 volatile uint8_t prev_pins;
 volatile uint8_t error_flags;  // bit c: channel c saw an impossible transition since the last take
-
-// Gray-code decoder: index (old_state << 2) | new_state, state = A | (B << 1); counting up is
-// 0 -> 1 -> 3 -> 2 -> 0 (A leads B). BAD: both lines changed between two ISR entries.
-const int8_t BAD = 2;
-int8_t QDEC[16] = {0, 1, -1, BAD, -1, 0, BAD, 1, 1, BAD, 0, -1, BAD, -1, 1, 0};
 }  // namespace
 
-#define TSA_DECODE(ch, old_idx, new_idx)                      \
-    do {                                                      \
-        int8_t d = QDEC[(old_idx) | (new_idx)];               \
-        if (d == BAD) {                                       \
-            error_counts[ch] = error_counts[ch] + 1u;         \
-            error_flags = (uint8_t)(error_flags | (1u << ch)); \
-        } else {                                              \
-            counts[ch] = (int16_t)(counts[ch] + d);           \
-        }                                                     \
-    } while (0)
-
-// Channel c's two lines on the encoder port (pins.h: B next above A), and its state A | (B << 1).
+// Channel c's two lines on the encoder port (pins.h: B next above A).
 #define TSA_ENC_LINES(c) (uint8_t)(3u << PIN_ENC_A(c))
-#define TSA_ENC_STATE(pins, c) (uint8_t)(((pins) >> PIN_ENC_A(c)) & 3u)
-static_assert(PIN_ENC_B(0) == PIN_ENC_A(0) + 1 && PIN_ENC_B(1) == PIN_ENC_A(1) + 1 &&
-                  PIN_ENC_B(2) == PIN_ENC_A(2) + 1 && PIN_ENC_B(3) == PIN_ENC_A(3) + 1,
-              "an encoder's B line is the bit above its A line");
+static_assert(PIN_ENC_A(0) == 0 && PIN_ENC_A(1) == 2 && PIN_ENC_A(2) == 4 && PIN_ENC_A(3) == 6 &&
+                  PIN_ENC_B(0) == 1 && PIN_ENC_B(1) == 3 && PIN_ENC_B(2) == 5 && PIN_ENC_B(3) == 7,
+              "the ISR's masks: channel c's A line is bit 2c of the port, its B line bit 2c + 1");
 static_assert(TSA_NUM_CHANNELS == 4, "one decode per channel below");
 
-ISR(PCINT0_vect)
+// Channel c of the ISR below (encoder::reference_step in C). r24: the lines still to decode
+// (changed since the last entry), r25: old ^ (now >> 1), whose bit 2c, old A ^ new B, is 1 when a
+// single-line change counts down. mask: the channel's lines; its counter at counts + 2c, its
+// error counter at error_counts + 4c. Labels 1c: both lines changed (out of line, after the
+// reti; beyond a branch's reach), 2c: the channel's lines unchanged, 3c: the channel decoded.
+#define TSA_ENC_CHANNEL_ASM(c, mask)                                                               \
+    "mov r26, r24\n\t"                                                                             \
+    "andi r26, " #mask "\n\t"                                                                      \
+    "breq 2" #c "f\n\t"  /* unchanged */                                                           \
+    "cpi r26, " #mask "\n\t"                                                                       \
+    "brne 5" #c "f\n\t"                                                                            \
+    "rjmp 1" #c "f\n"  /* both lines: counts lost */                                               \
+    "5" #c ":\n\t"                                                                                 \
+    "lds r26, %[counts]+2*" #c "\n\t"                                                              \
+    "lds r27, %[counts]+2*" #c "+1\n\t"                                                            \
+    "adiw r26, 1\n\t"                                                                              \
+    "sbrc r25, 2*" #c "\n\t"                                                                       \
+    "sbiw r26, 2\n\t"  /* down: -1 */                                                              \
+    "sts %[counts]+2*" #c "+1, r27\n\t"                                                            \
+    "sts %[counts]+2*" #c ", r26\n"                                                                \
+    "3" #c ":\n\t"
+
+// After channel c (not the last): leave when no other line changed.
+#define TSA_ENC_MORE_ASM(c, mask)                                                                  \
+    "andi r24, lo8(~" #mask ")\n\t"                                                                \
+    "breq 9f\n"                                                                                    \
+    "2" #c ":\n\t"
+
+// Both lines of channel c changed: error_counts[c]++ (32 bits), error_flags |= flag, back to 3c.
+#define TSA_ENC_LOST_ASM(c, flag)                                                                  \
+    "1" #c ":\n\t"                                                                                 \
+    "lds r26, %[errors]+4*" #c "\n\t"                                                              \
+    "lds r27, %[errors]+4*" #c "+1\n\t"                                                            \
+    "adiw r26, 1\n\t"                                                                              \
+    "sts %[errors]+4*" #c "+1, r27\n\t"                                                            \
+    "sts %[errors]+4*" #c ", r26\n\t"                                                              \
+    "brne 4" #c "f\n\t"  /* no carry into the upper half */                                        \
+    "lds r26, %[errors]+4*" #c "+2\n\t"                                                            \
+    "lds r27, %[errors]+4*" #c "+3\n\t"                                                            \
+    "adiw r26, 1\n\t"                                                                              \
+    "sts %[errors]+4*" #c "+3, r27\n\t"                                                            \
+    "sts %[errors]+4*" #c "+2, r26\n"                                                              \
+    "4" #c ":\n\t"                                                                                 \
+    "lds r26, %[flags]\n\t"                                                                        \
+    "ori r26, " #flag "\n\t"                                                                       \
+    "sts %[flags], r26\n\t"                                                                        \
+    "rjmp 3" #c "b\n\t"
+
+// One interrupt per encoder edge: four channels at 7,000 edges/s each is 28,000 a second, many of
+// them nested in the control tick, so the ISR is hand-written: it saves SREG and r24-r27 only (the
+// compiler's saves 15 registers) and decodes all four channels from two XORs of the port with
+// its last value (tests/test_fw_encoder_isr.py: equal to encoder::reference_step on every
+// transition; cycles per entry in docs/firmware.md).
+ISR(PCINT0_vect, ISR_NAKED)
 {
-    uint8_t now = PIN_ENC_PIN;
-    uint8_t old = prev_pins;
-    uint8_t diff = (uint8_t)(now ^ old);
-    prev_pins = now;
-    if (diff & TSA_ENC_LINES(0)) TSA_DECODE(0, (uint8_t)(TSA_ENC_STATE(old, 0) << 2), TSA_ENC_STATE(now, 0));
-    if (diff & TSA_ENC_LINES(1)) TSA_DECODE(1, (uint8_t)(TSA_ENC_STATE(old, 1) << 2), TSA_ENC_STATE(now, 1));
-    if (diff & TSA_ENC_LINES(2)) TSA_DECODE(2, (uint8_t)(TSA_ENC_STATE(old, 2) << 2), TSA_ENC_STATE(now, 2));
-    if (diff & TSA_ENC_LINES(3)) TSA_DECODE(3, (uint8_t)(TSA_ENC_STATE(old, 3) << 2), TSA_ENC_STATE(now, 3));
+    asm volatile(
+        "push r24\n\t"
+        "in r24, __SREG__\n\t"
+        "push r24\n\t"
+        "push r25\n\t"
+        "push r26\n\t"
+        "push r27\n\t"
+        "lds r26, %[prev]\n\t"  // old
+        "in r25, %[pin]\n\t"    // now
+        "sts %[prev], r25\n\t"
+        "mov r24, r26\n\t"
+        "eor r24, r25\n\t"  // the lines that changed
+        "lsr r25\n\t"
+        "eor r25, r26\n\t"  // bit 2c: old A ^ new B
+        TSA_ENC_CHANNEL_ASM(0, 0x03) TSA_ENC_MORE_ASM(0, 0x03)
+        TSA_ENC_CHANNEL_ASM(1, 0x0C) TSA_ENC_MORE_ASM(1, 0x0C)
+        TSA_ENC_CHANNEL_ASM(2, 0x30) TSA_ENC_MORE_ASM(2, 0x30)
+        TSA_ENC_CHANNEL_ASM(3, 0xC0)
+        "23:\n"
+        "9:\n\t"
+        "pop r27\n\t"
+        "pop r26\n\t"
+        "pop r25\n\t"
+        "pop r24\n\t"
+        "out __SREG__, r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t"
+        TSA_ENC_LOST_ASM(0, 0x01)
+        TSA_ENC_LOST_ASM(1, 0x02)
+        TSA_ENC_LOST_ASM(2, 0x04)
+        TSA_ENC_LOST_ASM(3, 0x08)
+        :
+        : [prev] "i"(&prev_pins), [pin] "n"(_SFR_IO_ADDR(PIN_ENC_PIN)), [counts] "i"(counts),
+          [errors] "i"(error_counts), [flags] "i"(&error_flags));
 }
 
 namespace encoder {
