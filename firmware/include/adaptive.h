@@ -49,8 +49,19 @@ bool clear_locked(uint8_t c);
 
 enum : uint8_t { TICK_IDLE = 0, TICK_DRIVE = 1, TICK_STOP = 2 };
 // Control tick for every channel: TICK_IDLE (not adaptive, or no desired length: the position loop
-// runs), TICK_DRIVE (*duty and the model's *target_counts), TICK_STOP (latched: brake).
-uint8_t tick(uint8_t c, int32_t position, int16_t last_duty, int16_t *duty, int32_t *target_counts);
+// runs), TICK_DRIVE (*duty and the model's *target_counts), TICK_STOP (latched: brake). The tick
+// calls into adaptive.cpp only for the channel in the adaptive space (bound_channel, TSA_NO_FIELD:
+// none; written in atomic blocks).
+#if TSA_FW_ADAPTIVE
+extern uint8_t bound_channel;
+uint8_t tick_bound(int32_t position, int16_t last_duty, int16_t *duty, int32_t *target_counts);
+inline uint8_t tick(uint8_t c, int32_t position, int16_t last_duty, int16_t *duty, int32_t *target_counts)
+{
+    return c == bound_channel ? tick_bound(position, last_duty, duty, target_counts) : (uint8_t)TICK_IDLE;
+}
+#else
+inline uint8_t tick(uint8_t, int32_t, int16_t, int16_t *, int32_t *) { return TICK_IDLE; }
+#endif
 
 void report(tsa_msg_adaptive_t *out);  // main loop; resets the cycle counters
 

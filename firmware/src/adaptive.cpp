@@ -25,6 +25,8 @@ extern "C" {
 
 namespace adaptive {
 
+uint8_t bound_channel = TSA_NO_FIELD;
+
 namespace {
 
 const float TWO_PI_F = 6.28318531f;
@@ -75,7 +77,6 @@ struct Channel {
     uint32_t length_tick;           // tick of the last new length sample
     uint16_t ads_samples;
     uint16_t timeout_ticks;
-    uint8_t channel;                // TSA_NO_FIELD: none
     uint8_t state;                  // TSA_ADAPTIVE_*
     uint8_t check;
     uint8_t starting;               // a desired length arrived in IDLE: initialise in the next tick
@@ -276,7 +277,7 @@ void init()
 {
     tsa_params_adaptive_default(&prm);
     memset(&ch, 0, sizeof(ch));
-    ch.channel = TSA_NO_FIELD;
+    bound_channel = TSA_NO_FIELD;
     ch.length_m = NAN;
     ch.force_N = NAN;
     hx711::init();
@@ -325,8 +326,8 @@ void set_channel(uint8_t c, const tsa_params_channel_t &p, const tsa_params_glob
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         if (p.setpoint_space != TSA_SPACE_ADAPTIVE) {
-            if (ch.channel == c) {
-                ch.channel = TSA_NO_FIELD;
+            if (bound_channel == c) {
+                bound_channel = TSA_NO_FIELD;
                 ch.state = TSA_ADAPTIVE_IDLE;
                 ch.check = TSA_ADAPTIVE_CHECK_OK;
                 ch.starting = 0;
@@ -334,7 +335,7 @@ void set_channel(uint8_t c, const tsa_params_channel_t &p, const tsa_params_glob
                 work = nullptr;
             }
         } else {
-            if (ch.channel != c) {
+            if (bound_channel != c) {
                 ch.state = TSA_ADAPTIVE_IDLE;
                 ch.check = TSA_ADAPTIVE_CHECK_OK;
                 ch.length_tick = 0;
@@ -342,7 +343,7 @@ void set_channel(uint8_t c, const tsa_params_channel_t &p, const tsa_params_glob
                 ch.length_m = NAN;
                 ch.starting = 0;
             }
-            ch.channel = c;
+            bound_channel = c;
             ch.L0_m = p.tsa_L0_m;
             ch.w_m = p.tsa_r0_m;
             ch.v_max = p.max_effort_v < g.supply_voltage_v ? p.max_effort_v : g.supply_voltage_v;
@@ -378,7 +379,7 @@ uint8_t start_check(uint8_t c, float x_m)
         hx711::Sample h;
         hx711::sample(&h);
         uint32_t now = control::tick_count();
-        if (ch.channel != c) {
+        if (bound_channel != c) {
             check = TSA_ADAPTIVE_CHECK_CONFIG;
         } else if (ch.state == TSA_ADAPTIVE_STOPPED) {
             check = TSA_ADAPTIVE_CHECK_FAULTED;
@@ -399,7 +400,7 @@ uint8_t start_check(uint8_t c, float x_m)
 
 void set_desired_locked(uint8_t c, float x_m, bool streamed)
 {
-    if (ch.channel != c || ch.state == TSA_ADAPTIVE_STOPPED || work == nullptr) {
+    if (bound_channel != c || ch.state == TSA_ADAPTIVE_STOPPED || work == nullptr) {
         return;
     }
     if (ch.state == TSA_ADAPTIVE_IDLE) {
@@ -421,7 +422,7 @@ void set_desired_locked(uint8_t c, float x_m, bool streamed)
 
 void forget_locked(uint8_t c)
 {
-    if (ch.channel == c && ch.state == TSA_ADAPTIVE_RUNNING) {
+    if (bound_channel == c && ch.state == TSA_ADAPTIVE_RUNNING) {
         ch.state = TSA_ADAPTIVE_IDLE;
         ch.starting = 0;
     }
@@ -429,7 +430,7 @@ void forget_locked(uint8_t c)
 
 bool clear_locked(uint8_t c)
 {
-    if (ch.channel == c && ch.state == TSA_ADAPTIVE_STOPPED) {
+    if (bound_channel == c && ch.state == TSA_ADAPTIVE_STOPPED) {
         ch.state = TSA_ADAPTIVE_IDLE;
         ch.check = TSA_ADAPTIVE_CHECK_OK;
         return true;
@@ -437,11 +438,8 @@ bool clear_locked(uint8_t c)
     return false;
 }
 
-uint8_t tick(uint8_t c, int32_t position, int16_t last_duty, int16_t *duty, int32_t *target_counts)
+uint8_t tick_bound(int32_t position, int16_t last_duty, int16_t *duty, int32_t *target_counts)
 {
-    if (c != ch.channel) {
-        return TICK_IDLE;
-    }
     uint16_t t0 = TCNT1;  // timer-1 counts since the tick was due (CTC: it restarts every period)
     uint32_t now = control::tick_count();
     // sensors: a new length sample, the HX711's last
@@ -549,7 +547,7 @@ void report(tsa_msg_adaptive_t *out)
         }
         out->length_m = ch.length_m;
         out->force_N = ch.force_N;
-        out->channel = ch.channel;
+        out->channel = bound_channel;
         out->controller = prm.controller;
         out->state = ch.state;
         out->check = ch.check;
@@ -578,7 +576,6 @@ uint8_t last_check() { return TSA_ADAPTIVE_CHECK_CONFIG; }
 void set_desired_locked(uint8_t, float, bool) {}
 void forget_locked(uint8_t) {}
 bool clear_locked(uint8_t) { return false; }
-uint8_t tick(uint8_t, int32_t, int16_t, int16_t *, int32_t *) { return TICK_IDLE; }
 void report(tsa_msg_adaptive_t *out)
 {
     memset(out, 0, sizeof(*out));
