@@ -17,6 +17,7 @@
 #include "models.h"
 #include "motor.h"
 #include "pins.h"
+#include "q16_mul.h"
 #include "sensors.h"
 #include "tsa/order_key.h"
 #include "wake.h"
@@ -280,10 +281,10 @@ void control_channel(uint8_t c, int16_t raw, const int32_t *row, uint8_t row_kin
             }
             err = err > 0 ? g.err_saturation : -g.err_saturation;
         }
-        // 32 x 16 bits when Kp fits 16 (below 0.5 duty per count, any practical gain): about half
-        // the 32 x 32 multiply's cycles, the same product.
+        // 32 x 16 bits when Kp fits 16 (below 0.5 duty per count, any practical gain): inline
+        // hardware multiplies (q16_mul.h) instead of the 32 x 32 library call, the same product.
         if ((uint32_t)g.kp_q16 < 32768UL) {
-            d = (err * (int32_t)(int16_t)g.kp_q16 + 0x8000L) >> 16;
+            d = q16_mul_round(err, (uint16_t)g.kp_q16);
         } else {
             d = (err * g.kp_q16 + 0x8000L) >> 16;
         }
