@@ -167,7 +167,11 @@ void lease_expired()
     }
 }
 
-void control_channel(uint8_t c, int16_t raw, const int32_t *row, uint8_t row_kinds)
+// One channel's period. Inlined once per channel with c a constant (run_tick): state[c] and
+// gains[c] become fixed addresses, which frees the pointer registers the loop's copy spilled
+// around (~150 cycles a channel; ~5 KB of flash).
+__attribute__((always_inline)) inline void control_channel(uint8_t c, int16_t raw, const int32_t *row,
+                                                           uint8_t row_kinds)
 {
     ChannelState &s = state[c];
     const control::ChannelGains &g = gains[c];
@@ -390,9 +394,11 @@ inline void run_tick(bool catching_up)
             underruns++;
         }
     }
-    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-        control_channel(c, raw[c], row, row_kinds);
-    }
+    static_assert(TSA_NUM_CHANNELS == 4, "one control_channel per channel below");
+    control_channel(0, raw[0], row, row_kinds);
+    control_channel(1, raw[1], row, row_kinds);
+    control_channel(2, raw[2], row, row_kinds);
+    control_channel(3, raw[3], row, row_kinds);
     if (row != nullptr) {
         stream_row_played(tail);
     }
