@@ -93,3 +93,44 @@ def test_one_edge_costs_about_half_the_compiler_isr(isr_run) -> None:
     assert one_edge.calls > 10000 and four_edges.calls > 1000
     assert one_edge.max <= 75  # the compiler's ISR: 124-145
     assert four_edges.max <= 125  # four edges in one entry: still below one edge of the compiler's
+
+
+EDGES_PER_S = 40_000  # per channel, all four at once (the compiler's ISR lost counts from ~40,000)
+
+
+@pytest.mark.sim
+def test_firmware_counts_every_edge_of_four_fast_encoders() -> None:
+    """The firmware on the simulated board, 1 kHz tick with telemetry every 10th tick, all four
+    shafts forced at 40,000 edges/s (forward, then back): its counts are the plant's true counts
+    and no channel saw an impossible transition."""
+    from tsactl.simboard.harness import SimulatedBoard
+
+    from fwutil import FwLink, require_sim
+
+    require_sim()
+    cpr = 2500
+    with SimulatedBoard(elf=ROOT / "build" / "firmware" / "tsa_firmware.elf") as board:
+        link = FwLink(board, keep_telemetry=False)
+        link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 10, "tick_period_us": 1000})
+        for c in range(4):
+            link.set_params("channel", {"enabled": 0, "limit_min_rev": -10000.0, "limit_max_rev": 10000.0,
+                                        "stall_time_ms": 0}, channel=c)
+        link.call("set_telemetry", decimation=10)
+        seen = []
+        for sign in (1.0, -1.0):
+            for c in range(4):
+                board.set_speed(c, sign * EDGES_PER_S / cpr * (1 + 0.011 * c))  # edges drift in phase
+            board.wait_sim_time(0.2)
+            for c in range(4):
+                board.set_speed(c, 0.0)
+            board.wait_sim_time(0.005)
+            truth = board.stats()["counts"]
+            status = link.call("get_status")
+            seen.append((truth, [round(t * cpr) for t in status["measured_turns"]]))
+        diag = link.call("get_diag")
+        link.close()
+    forward, back = seen
+    assert all(n > 0.9 * 0.2 * EDGES_PER_S for n in forward[0]), forward  # the edges came
+    for truth, fw in seen:
+        assert fw == list(truth)
+    assert list(diag["encoder_errors"]) == [0, 0, 0, 0]
