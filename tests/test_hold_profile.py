@@ -1,0 +1,36 @@
+"""bench.hold_profile's parts name functions of the firmware as it is (a renamed function would
+move its cycles to another part unnoticed), and on the simulated board the tick windows it cuts
+hold the tick's cycles: their sum is the firmware's own tick mean to within the ISR's exit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from bench import hold_profile
+
+ROOT = Path(__file__).resolve().parent.parent
+PROF_ELF = ROOT / "build" / "firmware-prof" / "tsa_firmware.elf"
+
+
+@pytest.fixture(scope="module")
+def prof_elf() -> Path:
+    if not PROF_ELF.is_file():
+        pytest.fail(f"needs {PROF_ELF}: run `make firmware-prof`")
+    return PROF_ELF
+
+
+def test_every_part_function_is_in_the_profiling_elf(prof_elf: Path) -> None:
+    assert hold_profile.missing_parts(prof_elf) == {}
+
+
+@pytest.mark.sim
+def test_the_parts_add_up_to_the_measured_tick(prof_elf: Path) -> None:
+    diag, samples, c0, c1 = hold_profile.measure(prof_elf, seconds=0.2)
+    parts = hold_profile.tick_parts(prof_elf, samples, c0, c1)
+    mean = diag["tick_cycles_sum"] / diag["tick_count"]
+    total = sum(parts.values())
+    assert mean <= total <= 1.15 * mean + 100, (mean, parts)
+    assert parts["control law (control_channel, P term, outputs)"] > 0.3 * mean
+    assert parts.get("other (the window's edges)", 0.0) < 0.05 * mean
