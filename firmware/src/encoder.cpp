@@ -68,11 +68,12 @@ static_assert(TSA_NUM_CHANNELS == 4, "one decode per channel below");
     "sts %[flags], r26\n\t"                                                                        \
     "rjmp 3" #c "b\n\t"
 
-// One interrupt per encoder edge: four channels at 7,000 edges/s each is 28,000 a second, many of
-// them nested in the control tick, so the ISR is hand-written: it saves SREG and r24-r27 only (the
-// compiler's saves 15 registers) and decodes all four channels from two XORs of the port with
-// its last value (tests/test_fw_encoder_isr.py: equal to encoder::reference_step on every
-// transition; cycles per entry in docs/firmware.md).
+// One interrupt per encoder edge (~21,000 a second over four moving channels, up to 240,000 at
+// the lossless limit), many of them nested in the control tick, so the ISR is hand-written: it
+// saves SREG and r24-r27 only (the compiler's saves 15 registers) and decodes all four channels
+// from two XORs of the port with its last value: 69 cycles CALL to RETI for one edge, the
+// compiler's 131 (tests/test_fw_encoder_isr.py: equal to encoder::reference_step on every
+// transition).
 ISR(PCINT0_vect, ISR_NAKED)
 {
     asm volatile(
