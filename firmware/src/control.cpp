@@ -17,6 +17,7 @@
 #include "models.h"
 #include "motor.h"
 #include "pins.h"
+#include "q16_mul.h"
 #include "sensors.h"
 #include "tsa/order_key.h"
 #include "wake.h"
@@ -166,7 +167,11 @@ void lease_expired()
     }
 }
 
-void control_channel(uint8_t c, int16_t raw, const int32_t *row, uint8_t row_kinds)
+// One channel's period. Inlined once per channel with c a constant (run_tick): state[c] and
+// gains[c] become fixed addresses, which frees the pointer registers the loop's copy spilled
+// around (~150 cycles a channel; ~5 KB of flash).
+__attribute__((always_inline)) inline void control_channel(uint8_t c, int16_t raw, const int32_t *row,
+                                                           uint8_t row_kinds)
 {
     ChannelState &s = state[c];
     const control::ChannelGains &g = gains[c];
@@ -280,10 +285,10 @@ void control_channel(uint8_t c, int16_t raw, const int32_t *row, uint8_t row_kin
             }
             err = err > 0 ? g.err_saturation : -g.err_saturation;
         }
-        // 32 x 16 bits when Kp fits 16 (below 0.5 duty per count, any practical gain): about half
-        // the 32 x 32 multiply's cycles, the same product.
+        // 32 x 16 bits when Kp fits 16 (below 0.5 duty per count, any practical gain): inline
+        // hardware multiplies (q16_mul.h) instead of the 32 x 32 library call, the same product.
         if ((uint32_t)g.kp_q16 < 32768UL) {
-            d = (err * (int32_t)(int16_t)g.kp_q16 + 0x8000L) >> 16;
+            d = q16_mul_round(err, (uint16_t)g.kp_q16);
         } else {
             d = (err * g.kp_q16 + 0x8000L) >> 16;
         }
@@ -389,9 +394,11 @@ inline void run_tick(bool catching_up)
             underruns++;
         }
     }
-    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-        control_channel(c, raw[c], row, row_kinds);
-    }
+    static_assert(TSA_NUM_CHANNELS == 4, "one control_channel per channel below");
+    control_channel(0, raw[0], row, row_kinds);
+    control_channel(1, raw[1], row, row_kinds);
+    control_channel(2, raw[2], row, row_kinds);
+    control_channel(3, raw[3], row, row_kinds);
     if (row != nullptr) {
         stream_row_played(tail);
     }
