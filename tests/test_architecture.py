@@ -208,3 +208,24 @@ def test_public_names_resolve_to_their_defining_modules():
 def test_unknown_public_name_is_an_attribute_error():
     with pytest.raises(AttributeError, match="no_such_name"):
         tsactl.no_such_name  # noqa: B018
+
+
+# ---------------------------------------------------------------------------------------------- the map
+
+
+def _map_blocks() -> str:
+    """The code blocks of docs/architecture.md's map (the folder trees)."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    return "\n".join(re.findall(r"```\n(.*?)```", text, re.S))
+
+
+def test_the_map_names_every_module_of_the_package_and_firmware():
+    words = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", _map_blocks()))
+    # commands/ holds one module per CLI command (cli.COMMAND_MODULES lists them), named by the map as such
+    missing = [str(f.relative_to(ROOT)) for f in _modules()
+               if f.stem not in {"__init__", "__main__"} and _subpackage(f) != "commands" and f.stem not in words]
+    missing += [str(f.relative_to(ROOT)) for f in sorted((ROOT / "firmware" / "src").glob("*.cpp"))
+                if f.stem not in words]
+    missing += [f"host/tsactl/{d.name}/" for d in sorted(PACKAGE.iterdir())
+                if d.is_dir() and (d / "__init__.py").is_file() and d.name not in words]
+    assert not missing, "docs/architecture.md's map does not name:\n" + "\n".join(missing)

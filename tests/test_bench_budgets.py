@@ -20,7 +20,7 @@ def test_every_budget_names_a_declared_figure_and_a_reason():
         assert b.figure in declared, b.figure
         assert len(b.why) > 20, b.figure
     names = {b.figure for b in loaded}
-    # the figures issue 15 asks a budget for
+    # the figures the soft arm's firmware keeps a budget for
     assert {"fw_static_ram", "fw_stack_never_touched", "fw_flash", "fw_tick_cpu_load_4ch_1khz_hold",
             "fw_tick_load_max_bend_stream_1khz", "fw_imu_decode_cycles_per_report"} <= names
 
