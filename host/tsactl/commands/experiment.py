@@ -23,6 +23,7 @@ from typing import Any
 
 import click
 
+from tsactl.commands import _experiment_options as opts
 from tsactl.commands._link_options import (EXIT_BAD_FILE, EXIT_INTERRUPTED, EXIT_TERMINATED, connect, fail,
                                            handle_errors)
 from tsactl.native.rig import RIG
@@ -41,28 +42,18 @@ EXIT_UNDERRUN = 1
 
 def session_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """--port / --sim and the link and channel options shared by the experiment commands."""
-    opts = [
-        click.option("--port", "-p", "port", envvar="TSACTL_PORT", default=None,
-                     help="Serial port or pyserial URL of the board; env TSACTL_PORT. Or --sim."),
-        click.option("--sim", is_flag=True, help="Start a simulated board (TCS plant on the channel) for this command."),
+    return opts.apply(f, [
+        *opts.board_options("Start a simulated board (TCS plant on the channel) for this command."),
         click.option("--load-g", type=click.FloatRange(50, 5000), default=800.0, show_default=True,
                      help="--sim: the hanging load at start, grams."),
         click.option("--string-seed", type=int, default=1, show_default=True,
                      help="--sim: seed of the simulated string's coil geometry."),
         click.option("--channel", type=click.IntRange(1, 4), default=None,
                      help=f"The channel (default: the rig's, {TCS_CHANNEL} for the TCS, {FINGER_CHANNEL} for finger-e2e)."),
-        click.option("--baud", type=int, default=1_000_000, show_default=True, help="Baud rate."),
-        click.option("--reset/--no-reset", "reset", default=None, help="Reset the board on open (see docs/cli.md)."),
-        click.option("--boot-timeout", "boot_timeout_s", type=float, default=4.0, show_default=True,
-                     help="Wall seconds to wait for the boot announcement after a reset."),
-        click.option("--timeout", "reply_timeout_s", type=float, default=2.0, show_default=True,
-                     help="Wall seconds to wait for a reply (retries included)."),
+        *opts.connection_options(),
         click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=None,
                      help="Control period for the run (default: 16000 with --sim, else the board's own)."),
-        click.option("--lease-ms", "lease_timeout_ms", type=click.IntRange(0, 60000), default=None,
-                     help="Host lease (default: 10000 with --sim, else the board's own)."),
-        click.option("--pipeline", type=click.IntRange(1, 2), default=None,
-                     help="Stream commands in flight (default: 2 with --sim, else 1; see tsactl run --pipeline)."),
+        *opts.stream_options(),
         click.option("--speed", type=click.FloatRange(0, 1000), default=None,
                      help="--sim: at most this many simulated seconds per wall second (default: 500 rows per wall "
                           "second, 8 at the 16 ms tick; 0: as fast as the host allows, with --host-lead-ms 0 the "
@@ -71,17 +62,9 @@ def session_options(f: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--host-lead-ms", "host_lead_ms", type=click.FloatRange(0, 3_600_000), default=None,
                      help="--sim: pause the simulator while the host has sent nothing for this long, simulated ms "
                           "(default: two STREAM_COUNTS frames' rows, 20 ticks; 0: never pause)."),
-        click.option("--allow-underruns", is_flag=True,
-                     help="Accept runs in which the device found its setpoint ring empty (reported, exit 0); "
-                          "by default such a run makes the command exit 1."),
-        click.option("--clear-faults", is_flag=True,
-                     help="Clear the channel's latched faults (an e-stop, a limit, a stall) before starting; by default "
-                          "the command refuses to start (exit 5) while one is latched (see tsactl stop --clear)."),
-        click.option("--quiet", "-q", is_flag=True, help="No progress display."),
-    ]
-    for opt in reversed(opts):
-        f = opt(f)
-    return f
+        *opts.run_end_options("the channel's"),
+        opts.quiet_option(),
+    ])
 
 
 @contextlib.contextmanager
@@ -92,10 +75,7 @@ def open_session(port: str | None, sim: bool, load_g: float, string_seed: int, c
                  clear_faults: bool = False) -> Iterator[Any]:
     from tsactl.experiments import SIM_TICK_PERIOD_US, TcsSession  # noqa: PLC0415
 
-    if sim and port is not None and _port_from_environment():
-        port = None  # an explicit --sim wins over an exported TSACTL_PORT
-    if sim == (port is not None):
-        raise click.UsageError("give exactly one of --port (a board) or --sim (a simulated board)")
+    port = opts.chosen_port(port, sim)
     if not sim and (speed is not None or realtime or host_lead_ms is not None):
         raise click.UsageError("--speed, --realtime and --host-lead-ms pace the simulated board: they need --sim "
                                "(a board on --port runs at its own speed)")
@@ -136,12 +116,6 @@ def open_session(port: str | None, sim: bool, load_g: float, string_seed: int, c
                              lease_timeout_ms=lease_timeout_ms, pipeline=pipeline, clear_faults=clear_faults, **finger)
         stack.enter_context(_stop_on_signals(session))
         yield session
-
-
-def _port_from_environment() -> bool:
-    """--port came from TSACTL_PORT, not the command line."""
-    ctx = click.get_current_context(silent=True)
-    return ctx is not None and ctx.get_parameter_source("port") == click.core.ParameterSource.ENVIRONMENT
 
 
 #: the signals that stopped a session's stream in this process (the exit code follows the first)

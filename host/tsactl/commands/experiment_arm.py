@@ -16,6 +16,7 @@ from typing import Any
 
 import click
 
+from tsactl.commands import _experiment_options as opts
 from tsactl.commands._link_options import connect
 from tsactl.commands.experiment import (_interrupted_exit, _stop_on_signals, check_underruns, experiment,
                                         experiment_errors, pacing_text, progress_bar, run_report)
@@ -23,39 +24,24 @@ from tsactl.commands.experiment import (_interrupted_exit, _stop_on_signals, che
 
 def arm_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """--port / --sim, the link options, the arm's controller and the output options."""
-    opts = [
-        click.option("--port", "-p", "port", envvar="TSACTL_PORT", default=None,
-                     help="Serial port or pyserial URL of the board; env TSACTL_PORT. Or --sim."),
-        click.option("--sim", is_flag=True, help="Start a simulated board (the arm plant on channels 1-3)."),
+    return opts.apply(f, [
+        *opts.board_options("Start a simulated board (the arm plant on channels 1-3)."),
         click.option("--imu-noise-deg", type=click.FloatRange(0, 20), default=None,
                      help="--sim: the simulated BNO080's RMS orientation error (default: the simulator's 3.5 deg, "
                           "the datasheet's)."),
         click.option("--kp", "kp_v_per_rev", type=click.FloatRange(0, 100), default=None,
                      help="Kp of the arm's motors, V/rev (default: the experiment's, see docs/manipulator.md)."),
-        click.option("--baud", type=int, default=1_000_000, show_default=True, help="Baud rate."),
-        click.option("--reset/--no-reset", "reset", default=None, help="Reset the board on open (see docs/cli.md)."),
-        click.option("--boot-timeout", "boot_timeout_s", type=float, default=4.0, show_default=True,
-                     help="Wall seconds to wait for the boot announcement after a reset."),
-        click.option("--timeout", "reply_timeout_s", type=float, default=2.0, show_default=True,
-                     help="Wall seconds to wait for a reply (retries included)."),
-        click.option("--lease-ms", "lease_timeout_ms", type=click.IntRange(0, 60000), default=None,
-                     help="Host lease (default: 10000 with --sim, else the board's own)."),
-        click.option("--pipeline", type=click.IntRange(1, 2), default=None,
-                     help="Stream commands in flight (default: 2 with --sim, else 1)."),
+        *opts.connection_options(),
+        *opts.stream_options(),
         click.option("--speed", type=click.FloatRange(0, 1000), default=None,
                      help="--sim: at most this many simulated seconds per wall second (default: 500 rows per wall s)."),
-        click.option("--allow-underruns", is_flag=True,
-                     help="Accept runs in which the device found its setpoint ring empty (reported, exit 0)."),
-        click.option("--clear-faults", is_flag=True, help="Clear the arm channels' latched faults before starting."),
+        *opts.run_end_options("the arm channels'"),
         click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
                      help="Directory for the log, the JSON summary and the plot (default build/<experiment>)."),
         click.option("--plot/--no-plot", default=True, show_default=True, help="Write the figure's PNG."),
         click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON."),
-        click.option("--quiet", "-q", is_flag=True, help="No progress display."),
-    ]
-    for opt in reversed(opts):
-        f = opt(f)
-    return f
+        opts.quiet_option(),
+    ])
 
 
 @contextlib.contextmanager
@@ -63,13 +49,8 @@ def open_arm_session(kw: dict[str, Any], tick_period_us: int, kp_default: float 
     """An ArmSession on ``--port`` or on a simulated board with the arm plant."""
     from tsactl.experiments.arm_session import ArmSession  # noqa: PLC0415
 
-    port, sim = kw["port"], kw["sim"]
-    if sim and port is not None:
-        ctx = click.get_current_context(silent=True)
-        if ctx is not None and ctx.get_parameter_source("port") == click.core.ParameterSource.ENVIRONMENT:
-            port = None
-    if sim == (port is not None):
-        raise click.UsageError("give exactly one of --port (a board) or --sim (a simulated board)")
+    sim = kw["sim"]
+    port = opts.chosen_port(kw["port"], sim)
     if not sim and (kw["speed"] is not None or kw["imu_noise_deg"] is not None):
         raise click.UsageError("--speed and --imu-noise-deg set the simulated board: they need --sim")
     with contextlib.ExitStack() as stack:
