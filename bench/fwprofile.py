@@ -13,12 +13,14 @@ it interrupted.
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -191,3 +193,35 @@ def profile(elf: Path, samples: np.ndarray, cycles: float) -> Profile:
             chain += chains.get(r, [])
         by_category[categorise(chain)] += int(n)
     return Profile(int(samples.size), cycles, dict(by_category), dict(by_function))
+
+
+def profiling_elf() -> Path:
+    """The firmware built with line tables (``make firmware-prof``)."""
+    from tsactl.simboard.harness import project_root  # noqa: PLC0415
+
+    return project_root() / "build" / "firmware-prof" / "tsa_firmware.elf"
+
+
+def profiling_builds() -> tuple[Path, Path]:
+    """(the profiling firmware's ELF, the sampling harness), FileNotFoundError naming the make
+    rule of one that is missing."""
+    from tsactl.simboard.harness import project_root  # noqa: PLC0415
+
+    elf, harness = profiling_elf(), project_root() / "build" / "tsasim-prof"
+    for need, rule in ((elf, "firmware-prof"), (harness, "sim-prof")):
+        if not need.is_file():
+            raise FileNotFoundError(f"{need} is missing: build it with `make {rule}`")
+    return elf, harness
+
+
+def start_profiled_board(samples_path: Path, **board_kw: Any) -> tuple[Path, Any]:
+    """(the ELF, a started SimulatedBoard on the sampling harness writing its PC samples to
+    ``samples_path``); ``board_kw`` go to SimulatedBoard."""
+    from tsactl.simboard.harness import SimulatedBoard  # noqa: PLC0415
+
+    elf, harness = profiling_builds()
+    os.environ["TSA_PCPROF_OUT"] = str(samples_path)
+    try:
+        return elf, SimulatedBoard(elf, harness=harness, **board_kw).start()
+    finally:
+        del os.environ["TSA_PCPROF_OUT"]

@@ -8,7 +8,6 @@ reports are the simulated part's count over the same window."""
 
 from __future__ import annotations
 
-import os
 import sys
 import tempfile
 from pathlib import Path
@@ -17,7 +16,7 @@ import numpy as np
 
 from bench import fwprofile
 from tsactl.device.sync_client import SyncClient
-from tsactl.simboard.harness import ARM_PLANTS, SimulatedBoard, project_root
+from tsactl.simboard.harness import ARM_PLANTS
 
 SIM_SECONDS = 3.0
 F_CPU_HZ = 16e6
@@ -48,20 +47,10 @@ def _inclusive(elf: Path, samples: np.ndarray, functions: tuple[str, ...]) -> in
 
 
 def run() -> list[dict]:
-    root = project_root()
-    elf = root / "build" / "firmware-prof" / "tsa_firmware.elf"
-    harness = root / "build" / "tsasim-prof"
-    for need, rule in ((elf, "firmware-prof"), (harness, "sim-prof")):
-        if not need.is_file():
-            raise FileNotFoundError(f"{need} is missing: build it with `make {rule}`")
     sys.setswitchinterval(0.0005)
     with tempfile.TemporaryDirectory(prefix="tsa-imuprof-") as tmp:
         path = Path(tmp) / "samples.bin"
-        os.environ["TSA_PCPROF_OUT"] = str(path)
-        try:
-            sim = SimulatedBoard(elf, harness=harness, channel_plants=ARM_PLANTS).start()
-        finally:
-            del os.environ["TSA_PCPROF_OUT"]
+        elf, sim = fwprofile.start_profiled_board(path, channel_plants=ARM_PLANTS)
         with sim:
             link = SyncClient(sim.open_serial(timeout=0.02), keep_telemetry=False, device_time=sim.sim_time_s)
             link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 10, "tick_period_us": 1000,

@@ -7,7 +7,6 @@ telemetry, stream parsing, sleep...), plus the busiest functions."""
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import sys
 import tempfile
@@ -19,7 +18,6 @@ from bench import fwprofile
 from bench.link import TICK_US, four_channel_sine, prepare
 from tsactl.device.board import Board
 from tsactl.device.link import LinkError
-from tsactl.simboard.harness import SimulatedBoard, project_root
 
 SIM_SECONDS = 12.0
 F_CPU_HZ = 16e6
@@ -29,17 +27,7 @@ TAG = "link.profile"
 
 
 def _measure(profile_path: Path) -> tuple[Path, float, float, int]:
-    root = project_root()
-    elf = root / "build" / "firmware-prof" / "tsa_firmware.elf"
-    harness = root / "build" / "tsasim-prof"
-    for need, rule in ((elf, "firmware-prof"), (harness, "sim-prof")):
-        if not need.is_file():
-            raise FileNotFoundError(f"{need} is missing: build it with `make {rule}`")
-    os.environ["TSA_PCPROF_OUT"] = str(profile_path)
-    try:
-        sim = SimulatedBoard(elf, harness=harness, realtime=True).start()
-    finally:
-        del os.environ["TSA_PCPROF_OUT"]
+    elf, sim = fwprofile.start_profiled_board(profile_path, realtime=True)
     with sim:
         with Board.connect(sim.url, reset=False) as board:
             prepare(board)
@@ -90,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.source is not None:
         c0, c1, rows = (float(v) for v in Path(f"{args.source}.window").read_text().split())
-        elf = project_root() / "build" / "firmware-prof" / "tsa_firmware.elf"
+        elf = fwprofile.profiling_elf()
         entries = _figures(elf, fwprofile.load_samples(args.source, int(c0), int(c1)), c0, c1, int(rows))
     else:
         entries = run(args.keep)
