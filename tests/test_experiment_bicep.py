@@ -12,11 +12,14 @@ from pathlib import Path
 
 import pytest
 
+from tsactl.native.rig import RIG
+
 from fwutil import require_sim
 
 pytestmark = pytest.mark.sim
 ROOT = Path(__file__).resolve().parent.parent
-POT_DEG_PER_CODE = 5.0 / 1024 / (4.0 / 180.0)  # the joint potentiometer through ADC0: 0.22 deg
+# the joint potentiometer through ADC0: 0.22 deg
+POT_DEG_PER_CODE = 5.0 / 1024 / ((RIG.bicep_pot_v_at_180deg - RIG.bicep_pot_v_at_0deg) / 180.0)
 
 
 def test_bicep_phases_and_tracking_against_the_true_angle(tmp_path: Path) -> None:

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from tsactl.native.rig import RIG
 from tsactl.simboard.harness import ARM_PLANTS, SimulatedBoard
 
 from fwutil import FW_ELF, FwLink, require_sim
@@ -21,9 +22,10 @@ from test_fw_sensors import get_models
 pytestmark = pytest.mark.sim
 
 SENSOR_ADC0, SENSOR_FSR = 0x01, 0x08
-FSR_FORCE_N = np.array([0.2, 1.0, 10.0, 100.0])
-FSR_OHM = np.array([30e3, 6e3, 1e3, 250.0])
-RM_OHM, VREF = 3300.0, 5.0
+# the rig's divider and curve (tsa/rig.h; tests/test_rig.py checks them against the datasheet)
+FSR_FORCE_N = np.array(RIG.fsr_curve_n)
+FSR_OHM = np.array(RIG.fsr_curve_ohm)
+RM_OHM, VREF = RIG.fsr_rm_ohm, 5.0
 
 
 def force_at_volts(v: float) -> float:

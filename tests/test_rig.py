@@ -103,3 +103,58 @@ def test_the_simulated_rig_wires_the_rigs_sensors_and_reports_its_truth_layout()
     assert truth["count"].dtype == np.int64
     assert np.all(np.isfinite(truth["angle_deg"][:, RIG.finger_channel]))
     assert np.all(np.isfinite(truth["length_mm"][:, RIG.tcs_channel]))
+
+
+# The datasheets' and the dissertation's figures, the independent reference of the rig's newer
+# constants: the FSR 400 series' typical curve (Interlink data sheet, as the Adafruit FSR guide
+# tabulates it), the SparkFun BNO080 breakout's default address (SA0 high), the bicep's cam
+# through the three (length, angle) pairs of ch. 5.4.
+FSR_DATASHEET_N = (0.2, 1.0, 10.0, 100.0)
+FSR_DATASHEET_OHM = (30e3, 6e3, 1e3, 250.0)
+
+
+def test_the_arm_sensors_are_the_datasheets():
+    assert RIG.imu_address == 0x4B
+    assert RIG.fsr_adc_pins == (1, 2, 3) and RIG.finger_adc_pin not in RIG.fsr_adc_pins
+    assert RIG.fsr_curve_n == FSR_DATASHEET_N and RIG.fsr_curve_ohm == FSR_DATASHEET_OHM
+    assert RIG.fsr_rm_ohm == 3300.0
+
+
+def test_the_bicep_cam_passes_through_the_dissertations_pairs():
+    from tsactl.experiments.bicep import DISSERTATION, BicepGeometry
+
+    fitted = BicepGeometry.from_dissertation()
+    assert BicepGeometry().L0_mm == RIG.bicep_cam_mm[0]
+    for got, want in zip(RIG.bicep_cam_mm, (fitted.L0_mm, fitted.L1_mm_per_rad, fitted.L2_mm_per_rad2)):
+        assert got == pytest.approx(want, rel=1e-5)
+    assert BicepGeometry().length_mm(DISSERTATION["angle_twisted_deg"]) == pytest.approx(135.0, abs=1e-3)
+
+
+def test_the_device_defaults_and_the_cli_read_the_rig():
+    from click.testing import CliRunner
+
+    from tsactl.cli import main
+
+    assert p.param_defaults("adaptive")["hx711_n_per_count"] == _f32(1.0 / RIG.hx711_counts_per_n)
+    helptext = CliRunner().invoke(main, ["experiment", "scp-identify", "--help"], terminal_width=200).output
+    assert f"[default: {RIG.scp_sense_ohm}]" in helptext and f"[default: {RIG.scp_sense_gain}]" in helptext
+
+
+@pytest.mark.sim
+def test_the_simulated_plants_default_to_the_rig():
+    elf = selftest_elf()
+    if not elf.is_file():
+        pytest.fail(f"{elf} missing: run `make sim`")
+    from tsactl.simboard.harness import ARM_PLANTS
+
+    with SimulatedBoard(elf=elf, channel_plants=ARM_PLANTS) as board:
+        arm = [board.plant_params(c) for c in RIG.arm_channels]
+    with SimulatedBoard(elf=elf, channel_plants={0: "compliant", 1: "scp", 2: "bicep"}) as board:
+        compliant, scp, bicep = (board.plant_params(c) for c in range(3))
+    assert arm[0]["imu_address"] == RIG.imu_address and arm[0]["fsr_rm_ohm"] == RIG.fsr_rm_ohm
+    assert tuple(a["fsr_adc_pin"] for a in arm) == RIG.fsr_adc_pins
+    assert compliant["hx711_counts_per_N"] == RIG.hx711_counts_per_n
+    assert (scp["sense_ohm"], scp["sense_gain"]) == (RIG.scp_sense_ohm, RIG.scp_sense_gain)
+    assert (bicep["cam_L0_mm"], bicep["cam_L1_mm_per_rad"], bicep["cam_L2_mm_per_rad2"]) == RIG.bicep_cam_mm
+    assert bicep["pot_V_at_0deg"] == RIG.bicep_pot_v_at_0deg
+    assert bicep["pot_V_per_deg"] == pytest.approx((RIG.bicep_pot_v_at_180deg - RIG.bicep_pot_v_at_0deg) / 180, rel=1e-8)

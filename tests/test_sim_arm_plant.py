@@ -16,13 +16,15 @@ import numpy as np
 import pytest
 
 from tsactl import models
+from tsactl.native.rig import RIG
 from tsactl.simboard.harness import ARM_PLANTS, SimulatedBoard, SimulatorError, selftest_elf
 
 pytestmark = pytest.mark.sim
 
-FSR_FORCE_N = np.array([0.2, 1.0, 10.0, 100.0])
-FSR_OHM = np.array([30e3, 6e3, 1e3, 250.0])
-FSR_RM_OHM = 3300.0
+# the rig's divider and curve (tsa/rig.h; tests/test_rig.py checks them against the datasheet)
+FSR_FORCE_N = np.array(RIG.fsr_curve_n)
+FSR_OHM = np.array(RIG.fsr_curve_ohm)
+FSR_RM_OHM = RIG.fsr_rm_ohm
 VREF = 5.0
 KP_MV_PER_REV = 3600  # the Kp this plant's motor constants are chosen for (docs/simulator.md)
 

@@ -15,11 +15,12 @@ import struct
 import numpy as np
 import pytest
 
+from tsactl.native.rig import RIG
 from tsactl.simboard.harness import ARM_PLANTS, SimulatedBoard, selftest_elf
 
 pytestmark = pytest.mark.sim
 
-IMU = 0x4B
+IMU = RIG.imu_address
 ADS = 0x48
 TWSR_SLA_R_NACK = 0x48
 BOOT_S = 0.104

@@ -14,15 +14,17 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from tsactl.device import telemetry
+from tsactl.native.rig import RIG
 
-FORCE_N = [0.2, 1.0, 10.0, 100.0]
-OHM = [30e3, 6e3, 1e3, 250.0]
+# the rig's curve (tsa/rig.h; tests/test_rig.py checks it against the datasheet)
+FORCE_N = list(RIG.fsr_curve_n)
+OHM = list(RIG.fsr_curve_ohm)
 
 
 def _force(code: int) -> float:
     if code == 0:
         return 0.0
-    r = 3300.0 * (1024.0 / (code + 0.5) - 1.0)
+    r = RIG.fsr_rm_ohm * (1024.0 / (code + 0.5) - 1.0)
     if r >= OHM[0]:
         return 0.0
     k = 0

@@ -14,6 +14,7 @@
 #include <stdint.h>
 
 #include "tsa/params.h"
+#include "tsa/rig.h"
 
 // The core build (TSA_FW_MODELS=0, the RAM budget) leaves the driver out: TSA_SENSOR_IMU is then
 // accepted and does nothing (state 0, telemetry fields TSA_TELEMETRY_NONE).
@@ -27,7 +28,7 @@
 
 namespace imu {
 
-#define FW_IMU_ADDRESS 0x4Bu        // SparkFun breakout default (SA0 high)
+#define FW_IMU_ADDRESS TSA_RIG_IMU_ADDRESS  // 7-bit TWI address (tsa/rig.h)
 #define FW_IMU_INTERVAL_US 10000UL  // rotation vector report interval (100 Hz)
 
 // What telemetry carries (atomic copy; angles in 0.01 deg, TSA_TELEMETRY_NONE before a report).

@@ -22,13 +22,15 @@ const uint8_t ADS_CONFIG_LO_BASE = 0x03u;  // | DR << 5
 const float ADS_VOLTS_PER_CODE = TSA_RIG_ADS1115_FSR_V / 32768.0f;
 const float ADC0_VOLTS_PER_CODE = 5.0f / 1024.0f;
 static_assert(TSA_RIG_FINGER_ADC_PIN == 0, "the firmware samples ADC0 (pins.h, the adc0_* parameters)");
-// FSR-404 dividers (docs/simulator.md "FSR-404", docs/firmware.md): FSR from 5 V to ADCn, 3.3 kOhm
-// to ground; force from the FSR 400 series' typical force-resistance curve, straight in log-log
-// between these points and continued past the last; below the first (0.2 N) the part is open.
-const float FSR_RM_OHM = 3300.0f;
-const uint8_t FSR_POINTS = 4;
-const float FSR_LOG_F[FSR_POINTS] PROGMEM = {-1.6094379f, 0.0f, 2.3025851f, 4.6051702f};     // ln N: 0.2, 1, 10, 100
-const float FSR_LOG_R[FSR_POINTS] PROGMEM = {10.308953f, 8.6995147f, 6.9077553f, 5.5214609f};  // ln Ohm: 30k, 6k, 1k, 250
+// FSR-404 dividers (tsa/rig.h, docs/simulator.md "FSR-404", docs/firmware.md): FSR from 5 V to
+// ADCn, TSA_RIG_FSR_RM_OHM to ground; force from the rig's force-resistance curve, straight in
+// log-log between its points and continued past the last; below the first the part is open.
+const float FSR_RM_OHM = (float)TSA_RIG_FSR_RM_OHM;
+const uint8_t FSR_POINTS = TSA_RIG_FSR_POINTS;
+const float FSR_CURVE_N[FSR_POINTS] PROGMEM = TSA_RIG_FSR_CURVE_N;
+const float FSR_CURVE_OHM[FSR_POINTS] PROGMEM = TSA_RIG_FSR_CURVE_OHM;
+static_assert(TSA_RIG_FSR_ADC_FIRST == 1 && FW_FSR_COUNT == TSA_RIG_ARM_CHANNELS,
+              "the firmware samples the FSRs on ADC1..ADC3 (pins.h, ADC_INPUT_FSRS)");
 static_assert(PIN_G2_CS_ADC_FIRST == TSA_RIG_G2_CS_ADC_FIRST && PIN_G2_CS_ADC_FIRST + TSA_NUM_CHANNELS <= 8,
               "the G2 CS lines are ADC4..7 (tsa/rig.h, pins.h)");
 const uint16_t ADS_SPS[8] PROGMEM = {8, 16, 32, 64, 128, 250, 475, 860};  // flash: read at configuration only
@@ -274,17 +276,17 @@ float fsr_force_n(const Raw &r, uint8_t k)
     if (r_ohm <= 0.0f) {
         r_ohm = 1.0f;
     }
-    float lr = logf(r_ohm);
-    if (lr >= pgm_read_float(&FSR_LOG_R[0])) {
-        return 0.0f;  // above the actuation resistance: below 0.2 N the part reads open
+    if (r_ohm >= pgm_read_float(&FSR_CURVE_OHM[0])) {
+        return 0.0f;  // above the actuation resistance: below the curve's first force the part reads open
     }
     uint8_t i = 0;
-    while (i + 2u < FSR_POINTS && lr < pgm_read_float(&FSR_LOG_R[i + 1u])) {
+    while (i + 2u < FSR_POINTS && r_ohm < pgm_read_float(&FSR_CURVE_OHM[i + 1u])) {
         ++i;
     }
-    float f0 = pgm_read_float(&FSR_LOG_F[i]), f1 = pgm_read_float(&FSR_LOG_F[i + 1u]);
-    float r0 = pgm_read_float(&FSR_LOG_R[i]), r1 = pgm_read_float(&FSR_LOG_R[i + 1u]);
-    return expf(f0 + (lr - r0) * (f1 - f0) / (r1 - r0));
+    // F = F_i (R / R_i)^s, s = ln(F_i+1 / F_i) / ln(R_i+1 / R_i): the segment in log-log
+    float f0 = pgm_read_float(&FSR_CURVE_N[i]), f1 = pgm_read_float(&FSR_CURVE_N[i + 1u]);
+    float r0 = pgm_read_float(&FSR_CURVE_OHM[i]), r1 = pgm_read_float(&FSR_CURVE_OHM[i + 1u]);
+    return f0 * expf(logf(r_ohm / r0) * (logf(f1 / f0) / logf(r1 / r0)));
 }
 
 uint16_t ads_sample_count()

@@ -22,6 +22,7 @@
 #include <string.h>
 
 #include "tsa/manipulator.h"
+#include "tsa/rig.h"
 #include "tsa/tsa_kin.h"
 
 #define TWO_PI 6.283185307179586
@@ -48,12 +49,12 @@ static void arm_defaults(arm_params_t *p) {
     p->bend_zeta_max = 1.5;
     p->bend_limit_deg = 97.4;             /* ch. 2.2: largest bend reached (21 turns) */
     p->limit_stiffness_N_per_m = 1.06e5;
-    p->fsr_rm_ohm = 3300.0;
+    p->fsr_rm_ohm = TSA_RIG_FSR_RM_OHM;
     p->fsr_supply_V = 5.0;
     p->fsr_noise_fraction = 0.0;
     p->fsr_noise_seed = 1.0;
     p->imu_present = 1.0;
-    p->imu_address = 0x4B;                /* SparkFun breakout default (SA0 high); 0x4A with SA0 low */
+    p->imu_address = TSA_RIG_IMU_ADDRESS;
     p->imu_noise_deg = 3.5;               /* BNO080 datasheet fig. 6-12: rotation vector dynamic error */
     p->imu_noise_tau_s = 1.0;
     p->imu_noise_seed = 1.0;
@@ -71,7 +72,7 @@ void plant_arm_init(plant_arm_t *a) {
     arm_defaults(&a->ap);
     for (int i = 0; i < ARM_TSAS; i++) {
         arm_motor_defaults(&a->motor[i]);
-        a->fsr_adc_pin[i] = 1 + i; /* ADC1..ADC3 = PF1..PF3 = A1..A3 */
+        a->fsr_adc_pin[i] = TSA_RIG_FSR_ADC_FIRST + i;
     }
     a->built_fsr_seed = a->ap.fsr_noise_seed;
     a->fsr_noise_state = (uint64_t)a->ap.fsr_noise_seed * 0x9E3779B97F4A7C15ull + 11u;
@@ -257,15 +258,14 @@ void plant_arm_detach(plant_arm_t *a, int c) {
 }
 
 /* ---- FSR-404 ----
- * Typical force-resistance curve of the FSR 400 series (Interlink FSR 400 Series Data Sheet and
- * FSR Integration Guide, as tabulated for a 10 kOhm divider by the Adafruit FSR guide):
- * 0.2 N 30 kOhm, 1 N 6 kOhm, 10 N 1 kOhm, 100 N 250 Ohm; straight lines in log-log between them
- * (beyond 100 N the last one continued); below the ~0.2 N actuation force the sensor is open
- * (non-actuated resistance > 10 MOhm: 10 MOhm here). Conductance is about proportional to force
- * from 0.2 to 1 N (x5 for x5) and grows as F^0.78 to 10 N and F^0.6 to 100 N. */
-static const double fsr_force_N[] = {0.2, 1.0, 10.0, 100.0};
-static const double fsr_ohm[] = {30e3, 6e3, 1e3, 250.0};
-#define FSR_POINTS 4
+ * Typical force-resistance curve of the FSR 400 series (tsa/rig.h): 0.2 N 30 kOhm, 1 N 6 kOhm,
+ * 10 N 1 kOhm, 100 N 250 Ohm; straight lines in log-log between them (beyond 100 N the last one
+ * continued); below the ~0.2 N actuation force the sensor is open (non-actuated resistance
+ * > 10 MOhm: 10 MOhm here). Conductance is about proportional to force from 0.2 to 1 N (x5 for x5)
+ * and grows as F^0.78 to 10 N and F^0.6 to 100 N. */
+static const double fsr_force_N[TSA_RIG_FSR_POINTS] = TSA_RIG_FSR_CURVE_N;
+static const double fsr_ohm[TSA_RIG_FSR_POINTS] = TSA_RIG_FSR_CURVE_OHM;
+#define FSR_POINTS TSA_RIG_FSR_POINTS
 #define FSR_OPEN_OHM 1e7
 
 double plant_arm_fsr_ohm(double force_N) {

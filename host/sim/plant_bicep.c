@@ -5,6 +5,8 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "tsa/rig.h"
+
 #define GRAVITY 9.80665
 #define DEG (M_PI / 180.0)
 #define FRICTION_OMEGA_RAD_S 0.01 /* Coulomb friction smoothed as tanh(omega / this) */
@@ -35,14 +37,14 @@ static void bicep_defaults(bicep_params_t *b) {
     b->joint_damping_Nms = 1.0;
     b->joint_friction_Nm = 0.03;
     b->connection_stiffness_N_per_m = 2e4;
-    b->cam_L0_mm = 235.376;
-    b->cam_L1_mm_per_rad = 91.4599;
-    b->cam_L2_mm_per_rad2 = 10.2308;
+    b->cam_L0_mm = TSA_RIG_BICEP_CAM_L0_MM;
+    b->cam_L1_mm_per_rad = TSA_RIG_BICEP_CAM_L1_MM_PER_RAD;
+    b->cam_L2_mm_per_rad2 = TSA_RIG_BICEP_CAM_L2_MM_PER_RAD2;
     b->rest_angle_deg = 13.1;
     b->stop_min_deg = 0.0;
     b->stop_max_deg = 170.0;
-    b->pot_V_at_0deg = 0.5;          /* a joint potentiometer, 0.5-4.5 V over 0-180 deg */
-    b->pot_V_per_deg = 4.0 / 180.0;
+    b->pot_V_at_0deg = TSA_RIG_BICEP_POT_V_AT_0DEG; /* the joint potentiometer (tsa/rig.h) */
+    b->pot_V_per_deg = (TSA_RIG_BICEP_POT_V_AT_180DEG - TSA_RIG_BICEP_POT_V_AT_0DEG) / 180.0;
     b->pot_noise_deg = 0.0;
     b->pot_noise_seed = 1.0;
     b->pot_adc_pin = 0.0;

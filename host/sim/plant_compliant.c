@@ -10,6 +10,7 @@
 
 #include "tsa/adaptive.h"
 #include "tsa/dynamics.h"
+#include "tsa/rig.h"
 #include "tsa/tsa_kin.h"
 
 #define TWO_PI 6.283185307179586
@@ -37,7 +38,7 @@ void plant_compliant_init(plant_compliant_t *p) {
     p->sensor_V_per_mm = 4.0 / 225.0;
     p->length_noise_mm = 0.005;
     p->ads_input = 0;
-    p->hx711_counts_per_N = 20000.0;
+    p->hx711_counts_per_N = TSA_RIG_HX711_COUNTS_PER_N;
     p->hx711_offset_counts = 0.0;
     p->hx711_noise_counts = 20.0;
     p->hx711_rate_hz = 80.0;

@@ -46,8 +46,8 @@ static double smoothstep_slope(double x, double lo, double hi) {
 static void scp_defaults(scp_params_t *s) {
     s->load_g = 200.0;
     s->trained_load_g = 400.0;
-    s->sense_ohm = 0.5;
-    s->sense_gain = 10.0;
+    s->sense_ohm = TSA_RIG_SCP_SENSE_OHM;
+    s->sense_gain = TSA_RIG_SCP_SENSE_GAIN;
     s->sense_adc_pin = 0.0;
     s->R0_ohm = 24.0;
     s->tcr_per_K = 5e-4;

@@ -263,7 +263,7 @@ tsa_status_t tsa_params_adaptive_default(tsa_params_adaptive_t *p)
     p->bound_factor = 4.0f;
     p->kp_v_per_rad = 0.5f;
     p->kff_v_s_per_rad = 9.21f * 7.6e-6f / 14.6e-3f + 14.6e-3f;
-    p->hx711_n_per_count = 1.0f / 20000.0f; /* the rig's load cell: 20,000 counts per N at gain 128 */
+    p->hx711_n_per_count = (float)(1.0 / TSA_RIG_HX711_COUNTS_PER_N); /* the rig's load cell */
     p->hx711_offset_counts = 0.0f;
     p->sensor_timeout_ms = 300;
     p->controller = TSA_ADAPTIVE_MRAC;

@@ -12,6 +12,7 @@ import click
 
 from tsactl.commands.experiment import (_json_option, _session_kwargs, check_underruns, experiment,
                                         experiment_errors, open_session, pacing_text, run_report, session_options)
+from tsactl.native.rig import RIG
 
 
 @experiment.command("scp-identify")
@@ -30,8 +31,9 @@ from tsactl.commands.experiment import (_json_option, _session_kwargs, check_und
               help="Rig: the actuator's length at zero strain (--sim: the simulator's).")
 @click.option("--sensor-zero-mm", type=float, default=None,
               help="Rig: the length sensor's reading at zero strain (--sim: the simulator's).")
-@click.option("--sense-ohm", type=float, default=0.5, show_default=True, help="Rig: the sense resistor.")
-@click.option("--sense-gain", type=float, default=10.0, show_default=True, help="Rig: the sense amplifier's gain.")
+@click.option("--sense-ohm", type=float, default=RIG.scp_sense_ohm, show_default=True, help="Rig: the sense resistor.")
+@click.option("--sense-gain", type=float, default=RIG.scp_sense_gain, show_default=True,
+              help="Rig: the sense amplifier's gain.")
 @_json_option
 @session_options
 @experiment_errors

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from tsactl.device import protocol as p
+from tsactl.native.rig import RIG
 
 _NUMPY_KINDS = {"uint8_t": "u1", "int8_t": "i1", "uint16_t": "<u2", "int16_t": "<i2", "uint32_t": "<u4",
                 "int32_t": "<i4", "float": "<f4"}
@@ -41,13 +42,13 @@ TELEMETRY_DTYPE = struct_dtype("tsa_msg_telemetry_t")
 DEFAULT_COUNTS_PER_REV: tuple[float, ...] = (float(p.param_defaults("channel")["counts_per_rev"]),) * p.NUM_CHANNELS
 #: fields the generic decoding below turns into user units (the others: tsactl.experiments.decode_field)
 COUNT_FIELDS = ("setpoint_counts", "measured_counts")
-#: the arm's FSR-404 dividers (docs/simulator.md "FSR-404", firmware/src/sensors.cpp): FSR from 5 V
-#: to ADCn, 3.3 kOhm to ground, the FSR 400 series' typical force-resistance curve straight in
-#: log-log between these points and continued past the last; below the first (0.2 N) it reads open
-FSR_RM_OHM, FSR_VREF_V, FSR_ADC_CODES = 3300.0, 5.0, 1024
-FSR_CURVE_N = np.array([0.2, 1.0, 10.0, 100.0])
-FSR_CURVE_OHM = np.array([30e3, 6e3, 1e3, 250.0])
-FSR_COUNT = 3
+#: the arm's FSR-404 dividers (tsa/rig.h, docs/simulator.md "FSR-404"): FSR from 5 V to ADCn, the
+#: rig's resistor to ground, its force-resistance curve straight in log-log between the points and
+#: continued past the last; below the first it reads open
+FSR_RM_OHM, FSR_VREF_V, FSR_ADC_CODES = RIG.fsr_rm_ohm, 5.0, 1024
+FSR_CURVE_N = np.array(RIG.fsr_curve_n)
+FSR_CURVE_OHM = np.array(RIG.fsr_curve_ohm)
+FSR_COUNT = len(RIG.fsr_adc_pins)
 _NONE = int(p.lib.TSA_TELEMETRY_NONE)
 
 

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from tsactl.experiments.maxturns import coiling_onset
+from tsactl.native.rig import RIG
 from tsactl.experiments.session import MODEL_SPACES, ExperimentError, FloatArray, TcsSession, Trajectory, \
     ramp_trajectory
 
@@ -36,9 +37,9 @@ from tsactl.experiments.session import MODEL_SPACES, ExperimentError, FloatArray
 DISSERTATION = {"angle_untwisted_deg": 13.1, "angle_twisted_deg": 73.4, "angle_coiled_deg": 147.1,
                 "length_untwisted_mm": 215.0, "length_twisted_mm": 135.0, "length_coiled_mm": 68.0,
                 "payload_g": 700.0}
-#: the joint potentiometer: 0.5 V at 0 deg, 4 V over 180 deg (ADC0 against AVCC = 5 V)
-POT_V_AT_0DEG = 0.5
-POT_V_PER_DEG = 4.0 / 180.0
+#: the joint potentiometer (tsa/rig.h): volts at 0 deg and per degree (ADC0 against AVCC = 5 V)
+POT_V_AT_0DEG = RIG.bicep_pot_v_at_0deg
+POT_V_PER_DEG = (RIG.bicep_pot_v_at_180deg - RIG.bicep_pot_v_at_0deg) / 180.0
 
 
 @dataclass(frozen=True)
@@ -47,9 +48,9 @@ class BicepGeometry:
     an elbow cam whose moment arm L1 - 2 L2 phi falls linearly, through the dissertation's three
     (length, angle) pairs (host/sim/plant_bicep.h says why not a straight string)."""
 
-    L0_mm: float = 235.376
-    L1_mm_per_rad: float = 91.4599
-    L2_mm_per_rad2: float = 10.2308
+    L0_mm: float = RIG.bicep_cam_mm[0]
+    L1_mm_per_rad: float = RIG.bicep_cam_mm[1]
+    L2_mm_per_rad2: float = RIG.bicep_cam_mm[2]
 
     @classmethod
     def from_dissertation(cls) -> BicepGeometry:

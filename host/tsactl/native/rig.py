@@ -1,5 +1,7 @@
 """The rig description of ``shared/include/tsa/rig.h``, read through cffi: which channel drives
-which plant, the sensors' wiring and transfers, the TCS maximum turns.
+which plant, the sensors' wiring and transfers, the TCS maximum turns, the soft arm's IMU and
+FSRs, the compliant rig's load cell, the SCP actuator's sense circuit and the bicep's cam and
+potentiometer.
 
 The firmware (parameter defaults, ADS1115 set-up) and the simulator (plant sensors) compile the
 same header, so the experiments, the simulated board's rig layout and the tests read the values
@@ -33,6 +35,17 @@ class Rig:
     sps_v_at_range: float          # ... and at sps_range_mm
     sps_range_mm: float
     tcs_max_turns: float           # the TCS channel's soft limit (limit_max_rev): near full coiling the string breaks
+    imu_address: int               # the arm's BNO080: 7-bit TWI address
+    fsr_adc_pins: tuple[int, ...]  # ATmega2560 ADC pin of the FSR-404 under each arm string
+    fsr_rm_ohm: float              # FSR divider: the resistor to ground (the FSR from 5 V to the pin)
+    fsr_curve_n: tuple[float, ...]    # the FSR's force-resistance curve: forces (N) ...
+    fsr_curve_ohm: tuple[float, ...]  # ... and resistances (straight in log-log between the points)
+    hx711_counts_per_n: float      # the compliant rig's load cell through the HX711 at gain 128
+    scp_sense_ohm: float           # the SCP actuator's series sense resistor ...
+    scp_sense_gain: float          # ... and the gain of its amplifier onto ADC0
+    bicep_cam_mm: tuple[float, float, float]  # L0, L1, L2 of L(phi) = L0 - L1 phi + L2 phi^2 (mm, rad)
+    bicep_pot_v_at_0deg: float     # the bicep's joint potentiometer: volts at 0 deg ...
+    bicep_pot_v_at_180deg: float   # ... and at 180 deg (linear)
 
     @property
     def plants(self) -> dict[int, str]:
@@ -60,6 +73,12 @@ class Rig:
         return (np.asarray(volts, dtype=float) - self.sps_v_at_0mm) / self.sps_v_per_mm
 
 
+def _as_written(value: float) -> float:
+    """A float constant of tsa/rig.h as its declaration writes it (the shortest decimal of the
+    float32: 235.376, not 235.37600708)."""
+    return float(str(np.float32(value)))
+
+
 def _read() -> Rig:
     from tsactl.native._tsa_c import ffi, lib  # noqa: PLC0415 - the built extension
 
@@ -83,6 +102,18 @@ def _read() -> Rig:
         sps_v_at_range=float(floats.sps_v_at_range),
         sps_range_mm=float(lib.TSA_RIG_SPS_RANGE_MM),
         tcs_max_turns=float(floats.tcs_max_turns),
+        imu_address=int(lib.TSA_RIG_IMU_ADDRESS),
+        fsr_adc_pins=tuple(int(lib.TSA_RIG_FSR_ADC_FIRST) + k for k in range(count)),
+        fsr_rm_ohm=_as_written(floats.fsr_rm_ohm),
+        fsr_curve_n=tuple(_as_written(v) for v in floats.fsr_curve_n),
+        fsr_curve_ohm=tuple(_as_written(v) for v in floats.fsr_curve_ohm),
+        hx711_counts_per_n=_as_written(floats.hx711_counts_per_n),
+        scp_sense_ohm=_as_written(floats.scp_sense_ohm),
+        scp_sense_gain=_as_written(floats.scp_sense_gain),
+        bicep_cam_mm=(_as_written(floats.bicep_cam_l0_mm), _as_written(floats.bicep_cam_l1_mm_per_rad),
+                      _as_written(floats.bicep_cam_l2_mm_per_rad2)),
+        bicep_pot_v_at_0deg=_as_written(floats.bicep_pot_v_at_0deg),
+        bicep_pot_v_at_180deg=_as_written(floats.bicep_pot_v_at_180deg),
     )
 
 

@@ -38,6 +38,12 @@ extern "C" {
 #define TSA_RIG_G2_CS_ADC_FIRST 4     /* channel c's CS line on ADC(4 + c) = PF(4 + c) / A(4 + c) */
 #define TSA_RIG_G2_CS_UV_PER_A 20000  /* microvolts per ampere */
 #define TSA_RIG_G2_CS_OFFSET_UV 50000 /* nominal zero-current output (the firmware tracks it) */
+/* The soft arm's sensors (ch. 2): its BNO080 IMU (SparkFun breakout) on TWI, and an FSR-404
+ * divider under each string k (0..2) on ADC(TSA_RIG_FSR_ADC_FIRST + k): the FSR from 5 V to the
+ * pin, TSA_RIG_FSR_RM_OHM to ground. */
+#define TSA_RIG_IMU_ADDRESS 0x4B      /* 7-bit TWI address: the breakout's default (SA0 high; 0x4A low) */
+#define TSA_RIG_FSR_ADC_FIRST 1       /* ADC1..ADC3 = PF1..PF3 / A1..A3 */
+#define TSA_RIG_FSR_POINTS 4          /* points of TSA_RIG_FSR_CURVE_N / _OHM */
 
 /* cffi-skip-begin */
 /* Float constants (the host reads them through tsa_rig_get). Both transfers are linear between
@@ -52,6 +58,28 @@ extern "C" {
 /* TCS maximum turns: about 80 % of the 1.3 mm, 210 mm string coiled (ch. 5.2.1); near full
  * coiling the string breaks (docs/parameters.md, "TCS maximum turns"). */
 #define TSA_RIG_TCS_MAX_TURNS 40.0f
+/* The FSR-404 divider's resistor to ground, and the FSR 400 series' typical force-resistance
+ * curve (Interlink FSR 400 Series Data Sheet and Integration Guide, as the Adafruit FSR guide
+ * tabulates it): straight in log-log between the points and continued past the last; below the
+ * first (the ~0.2 N actuation force) the part is open. Written without the f suffix so the
+ * simulator's double plants take the values as written. */
+#define TSA_RIG_FSR_RM_OHM 3300.0
+#define TSA_RIG_FSR_CURVE_N {0.2, 1.0, 10.0, 100.0}
+#define TSA_RIG_FSR_CURVE_OHM {30e3, 6e3, 1e3, 250.0}
+/* The load cell of the compliant rig (ch. 4) through its HX711 at gain 128. */
+#define TSA_RIG_HX711_COUNTS_PER_N 20000.0
+/* The heat-driven SCP actuator (ch. 3.5.2): a sense resistor in series, its voltage amplified
+ * onto ADC0 (the adc0_* input of a heater channel). */
+#define TSA_RIG_SCP_SENSE_OHM 0.5
+#define TSA_RIG_SCP_SENSE_GAIN 10.0
+/* The robotic bicep (ch. 5.4): the elbow cam's actuator length L(phi) = L0 - L1 phi + L2 phi^2
+ * (mm, phi in rad from the forearm hanging) through the dissertation's three (length, angle)
+ * pairs, and the joint potentiometer on ADC0: 0.5 V at 0 deg, 4 V over 180 deg. */
+#define TSA_RIG_BICEP_CAM_L0_MM 235.376
+#define TSA_RIG_BICEP_CAM_L1_MM_PER_RAD 91.4599
+#define TSA_RIG_BICEP_CAM_L2_MM_PER_RAD2 10.2308
+#define TSA_RIG_BICEP_POT_V_AT_0DEG 0.5
+#define TSA_RIG_BICEP_POT_V_AT_180DEG 4.5
 /* cffi-skip-end */
 
 /* The float constants above, for the host. */
@@ -63,6 +91,17 @@ typedef struct {
     float sps_v_at_0mm;
     float sps_v_at_range;
     float tcs_max_turns;
+    float fsr_rm_ohm;
+    float fsr_curve_n[4];   /* [TSA_RIG_FSR_POINTS] */
+    float fsr_curve_ohm[4]; /* [TSA_RIG_FSR_POINTS] */
+    float hx711_counts_per_n;
+    float scp_sense_ohm;
+    float scp_sense_gain;
+    float bicep_cam_l0_mm;
+    float bicep_cam_l1_mm_per_rad;
+    float bicep_cam_l2_mm_per_rad2;
+    float bicep_pot_v_at_0deg;
+    float bicep_pot_v_at_180deg;
 } tsa_rig_t;
 
 /* Fills *out (TSA_ERR_NULL for NULL). */
