@@ -1,5 +1,5 @@
 """The simulated board is wired like the firmware's pin map: its bridge inputs and encoder lines
-(tsasim --print-pins) are the pins of firmware/include/pins.h, channel by channel; and
+and its HX711's lines (tsasim --print-pins) are the pins of firmware/include/pins.h; and
 docs/wiring.md's channel table documents that map (channel N = pins.h row N-1, with the Arduino
 Mega 2560's header numbers)."""
 
@@ -34,21 +34,33 @@ def _firmware_pin_map() -> list[dict[str, str]]:
     return out
 
 
-def test_simulated_board_is_wired_like_pins_h() -> None:
+def _firmware_hx711_pins() -> dict[str, str]:
+    text = PINS_H.read_text()
+    port = re.search(r"#define PIN_HX711_PORT PORT([A-L])\b", text).group(1)
+    sck = re.search(r"#define PIN_HX711_SCK (\d)\b", text).group(1)
+    dout = re.search(r"#define PIN_HX711_DOUT (\d)\b", text).group(1)
+    return {"sck": f"P{port}{sck}", "dout": f"P{port}{dout}"}
+
+
+def _sim_pin_map() -> dict:
     if not TSASIM.is_file():
         pytest.fail(f"needs {TSASIM}: run `make sim`")
-    sim = json.loads(subprocess.run([str(TSASIM), "--print-pins"], capture_output=True, text=True,
-                                    check=True).stdout)["channels"]
+    return json.loads(subprocess.run([str(TSASIM), "--print-pins"], capture_output=True, text=True, check=True).stdout)
+
+
+def test_simulated_board_is_wired_like_pins_h() -> None:
+    sim = _sim_pin_map()
     firmware = _firmware_pin_map()
     assert len(firmware) == 4
-    assert sim == firmware
+    assert sim["channels"] == firmware
+    assert sim["hx711"] == _firmware_hx711_pins()
 
 
 # The Arduino Mega 2560's header number of each AVR pin the map uses (from the board's schematic
 # and its pins_arduino.h), the reference for the doc's "D" numbers.
 MEGA_HEADER = {"PB0": "D53", "PB1": "D52", "PB2": "D51", "PB3": "D50", "PB4": "D10", "PB5": "D11",
                "PB6": "D12", "PB7": "D13", "PE3": "D5", "PE4": "D2", "PE5": "D3", "PH3": "D6", "PH4": "D7",
-               "PH5": "D8", "PL3": "D46", "PL4": "D45"}
+               "PH5": "D8", "PL3": "D46", "PL4": "D45", "PA0": "D22", "PA1": "D23"}
 
 
 def _wiring_table() -> dict[int, dict[str, str]]:
@@ -70,3 +82,10 @@ def test_wiring_doc_table_is_the_pin_map_numbered_from_1() -> None:
     for number, columns in doc.items():
         expected = {key: _as_documented(pin) for key, pin in firmware[number - 1].items()}
         assert columns == expected, f"docs/wiring.md channel {number}"
+
+
+def test_wiring_doc_names_the_hx711_lines_of_pins_h() -> None:
+    pins = _firmware_hx711_pins()
+    row = re.search(r"^\| HX711 [^|]+\| (\S+) / (\S+) \| (\S+) / (\S+) \|\s*$", WIRING_MD.read_text(), re.M)
+    assert row is not None, "docs/wiring.md: no HX711 row"
+    assert row.groups() == (pins["sck"], pins["dout"], MEGA_HEADER[pins["sck"]], MEGA_HEADER[pins["dout"]])

@@ -1,6 +1,7 @@
 /* Board wiring: bridge voltages from the timer registers, plant steps on a simavr cycle timer,
  * quadrature edges scheduled one Gray-code step at a time at their own cycle. */
 #include "board.h"
+#include "hx711.h"
 
 #include <math.h>
 #include <string.h>
@@ -83,7 +84,8 @@ void board_print_pin_map(FILE *out) {
         fprintf(out, "%s{\"in1\": \"%s\", \"in2\": \"%s\", \"encoder_a\": \"PB%d\", \"encoder_b\": \"PB%d\"}",
                 i ? ", " : "", pin_map_in1[i].name, pin_map_in2[i].name, ENCODER_PIN_A(i), ENCODER_PIN_B(i));
     }
-    fprintf(out, "]}\n");
+    fprintf(out, "], \"hx711\": {\"sck\": \"P%c%d\", \"dout\": \"P%c%d\"}}\n", HX711_PORT, HX711_SCK_BIT,
+            HX711_PORT, HX711_DOUT_BIT);
 }
 
 static board_t *reset_hook_board; /* simavr's core reset hook carries no user pointer */
