@@ -19,6 +19,7 @@
 extern "C" {
 #include "tsa/adaptive.h"
 #include "tsa/adaptive_device.h"
+#include "tsa/coil.h"
 }
 
 #if TSA_FW_ADAPTIVE
@@ -63,8 +64,8 @@ struct Work {
     uint8_t stack[ADAPTIVE_STACK_BYTES];
 };
 Work *work;
-// what models::lend_tcs_memory can lend: the TCS table (tsa_coil_lut_fixed_t, 1,276 B; models.h)
-static_assert(sizeof(Work) <= 1276u, "the adaptive state fits the TCS table's memory");
+// what models::lend_tcs_memory can lend: the TCS table (tsa_coil_lut_fixed_t; models.h)
+static_assert(sizeof(Work) <= sizeof(tsa_coil_lut_fixed_t), "the adaptive state fits the TCS table's memory");
 #define est (work->est)
 #define mrac (work->mrac)
 

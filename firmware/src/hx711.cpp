@@ -10,7 +10,7 @@
 namespace hx711 {
 
 namespace {
-uint8_t pulses_per_read = 25;
+uint8_t pulses_per_read = TSA_HX711_PULSES_MIN;
 Sample last;  // written in the main loop inside ATOMIC, read by the tick
 
 // One PD_SCK pulse; the bit DOUT shows while the clock is high (the chip shifts on the rising edge).
@@ -35,7 +35,10 @@ void init()
     PIN_HX711_DDR &= (uint8_t)~_BV(PIN_HX711_DOUT);
 }
 
-void set_pulses(uint8_t pulses) { pulses_per_read = (pulses >= 25 && pulses <= 27) ? pulses : 25; }
+void set_pulses(uint8_t pulses)
+{
+    pulses_per_read = (pulses >= TSA_HX711_PULSES_MIN && pulses <= TSA_HX711_PULSES_MAX) ? pulses : TSA_HX711_PULSES_MIN;
+}
 
 bool poll()
 {

@@ -95,7 +95,7 @@ static const tsa_param_field_t ADAPTIVE_FIELDS[] TSA_ROM = {
     FIELD(tsa_params_adaptive_t, hx711_offset_counts, TSA_PARAM_T_F32, -8388608.0f, 8388607.0f, "counts"),
     FIELD(tsa_params_adaptive_t, sensor_timeout_ms, TSA_PARAM_T_U16, 10, 5000, "ms"),
     FIELD(tsa_params_adaptive_t, controller, TSA_PARAM_T_U8, 0, TSA_ADAPTIVE_CONTROLLER_COUNT - 1, ""),
-    FIELD(tsa_params_adaptive_t, hx711_pulses, TSA_PARAM_T_U8, 25, 27, "pulses"),
+    FIELD(tsa_params_adaptive_t, hx711_pulses, TSA_PARAM_T_U8, TSA_HX711_PULSES_MIN, TSA_HX711_PULSES_MAX, "pulses"),
 };
 
 #define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
@@ -267,7 +267,7 @@ tsa_status_t tsa_params_adaptive_default(tsa_params_adaptive_t *p)
     p->hx711_offset_counts = 0.0f;
     p->sensor_timeout_ms = 300;
     p->controller = TSA_ADAPTIVE_MRAC;
-    p->hx711_pulses = 25;
+    p->hx711_pulses = TSA_HX711_PULSES_MIN; /* channel A, gain 128 */
     return TSA_OK;
 }
 

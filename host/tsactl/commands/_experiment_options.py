@@ -78,3 +78,12 @@ def chosen_port(port: str | None, sim: bool) -> str | None:
     if sim == (port is not None):
         raise click.UsageError("give exactly one of --port (a board) or --sim (a simulated board)")
     return port
+
+
+def tick_us_option(default: int | None, help_text: str | None = None) -> Decorator:
+    """--tick-us: the control period of the run, in the range of the device's tick_period_us."""
+    from tsactl.device import protocol as p  # noqa: PLC0415
+
+    field = next(f for f in p.param_fields("global") if f.name == "tick_period_us")
+    return click.option("--tick-us", "tick_period_us", type=click.IntRange(int(field.min), int(field.max)),
+                        default=default, show_default=default is not None, help=help_text)

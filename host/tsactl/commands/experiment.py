@@ -51,8 +51,7 @@ def session_options(f: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--channel", type=click.IntRange(1, 4), default=None,
                      help=f"The channel (default: the rig's, {TCS_CHANNEL} for the TCS, {FINGER_CHANNEL} for finger-e2e)."),
         *opts.connection_options(),
-        click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=None,
-                     help="Control period for the run (default: 16000 with --sim, else the board's own)."),
+        opts.tick_us_option(None, "Control period for the run (default: 16000 with --sim, else the board's own)."),
         *opts.stream_options(),
         click.option("--speed", type=click.FloatRange(0, 1000), default=None,
                      help="--sim: at most this many simulated seconds per wall second (default: 500 rows per wall "

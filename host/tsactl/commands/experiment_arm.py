@@ -140,8 +140,7 @@ def _steps_options(f: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--step", type=float, default=1.0, show_default=True, help="Step, turns."),
         click.option("--pause-s", type=float, default=2.0, show_default=True, help="Hold at each level, s."),
         click.option("--cycles", type=click.IntRange(1, 100), default=1, show_default=True),
-        click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=16000, show_default=True,
-                     help="Control period."),
+        opts.tick_us_option(16000, "Control period."),
     ]):
         f = opt(f)
     return f
@@ -197,7 +196,7 @@ def arm_force_cmd(**kw: Any) -> None:
 @click.option("--count", type=click.IntRange(1, 10000), default=15, show_default=True, help="Random setpoints.")
 @click.option("--hold-s", type=float, default=4.0, show_default=True, help="Hold of each setpoint, s.")
 @click.option("--seed", type=int, default=1, show_default=True, help="Seed of the random setpoints.")
-@click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=16000, show_default=True)
+@opts.tick_us_option(16000)
 @_from_log
 @arm_options
 @experiment_errors
@@ -219,8 +218,7 @@ def arm_multi_tsa_cmd(count: int, hold_s: float, seed: int, **kw: Any) -> None:
 @click.option("--count", type=click.IntRange(1, 10000), default=15, show_default=True, help="Random targets.")
 @click.option("--hold-s", type=float, default=4.0, show_default=True, help="Hold of each target, s.")
 @click.option("--seed", type=int, default=1, show_default=True, help="Seed of the random targets.")
-@click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=8000, show_default=True,
-              help="Control period (ch. 2.5.4: 8 ms).")
+@opts.tick_us_option(8000, "Control period (ch. 2.5.4: 8 ms).")
 @_from_log
 @arm_options
 @experiment_errors
@@ -244,7 +242,7 @@ def arm_open_loop_cmd(count: int, hold_s: float, seed: int, **kw: Any) -> None:
 @click.option("--volts", type=float, default=3.6, show_default=True, help="Step voltage, V.")
 @click.option("--step-s", type=float, default=9.0, show_default=True, help="Duration of the step, s.")
 @click.option("--pretwist", type=float, default=3.0, show_default=True, help="Turns before the step (P control).")
-@click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=16000, show_default=True)
+@opts.tick_us_option(16000)
 @_from_log
 @arm_options
 @experiment_errors

@@ -213,6 +213,9 @@ uint32_t tsa_params_baud(uint8_t baud_code);
  * by the device (TSA_ERR_STATE naming it: one adaptive channel per board). */
 #define TSA_PARAM_CHANNEL_SETPOINT_SPACE 11
 #define TSA_TELEMETRY_DECIMATION_MAX 10000
+/* The range of the adaptive block's hx711_pulses descriptor (the HX711 driver keeps to it too). */
+#define TSA_HX711_PULSES_MIN 25
+#define TSA_HX711_PULSES_MAX 27
 /* *percent: the share of the line at baud_code (8N1, 10 bits a byte) that a telemetry frame every
  * tick_period_us x decimation takes; 0 for decimation 0 (off). TSA_ERR_RANGE for an unknown baud
  * code or a zero tick period. */
