@@ -1,5 +1,6 @@
 #include "tsa/crc16.h"
 
+#include "port/inline.h"
 #include "port/progmem.h"
 
 /* CRC of each high byte value: table[i] = bitwise CRC step of (i << 8) over 8 bits, poly 0x1021.
@@ -47,6 +48,10 @@ uint16_t tsa_crc16_update(uint16_t crc, uint8_t byte)
     return (uint16_t)((uint16_t)(crc << 8) ^ TSA_ROM_WORD(&CRC_TABLE[index]));
 }
 
+#ifdef __AVR__
+#include "port/crc16_avr.inc"
+#endif
+
 uint16_t tsa_crc16(uint16_t crc, const uint8_t *data, size_t len)
 {
     size_t i;
@@ -54,30 +59,8 @@ uint16_t tsa_crc16(uint16_t crc, const uint8_t *data, size_t len)
         return crc;
     }
 #ifdef __AVR__
-    /* Every frame byte passes here (telemetry at 1 kHz: ~60,000 a second): 17 cycles a byte
-     * (the C loop below compiles to 23). index = crc_hi ^ byte; crc = (crc_lo << 8) ^ table[index];
-     * the aligned table puts the entry at hi8(table) * 256 + 2 * index. */
-    while (len > 0) {
-        uint8_t n = len > 255u ? 255u : (uint8_t)len;
-        len -= n;
-        __asm__ volatile(
-            "1: ld r30, %a[data]+\n\t"
-            "eor r30, %B[crc]\n\t"
-            "ldi r31, hi8(%[table])\n\t"
-            "lsl r30\n\t"
-            "adc r31, __zero_reg__\n\t"
-            "lpm __tmp_reg__, Z+\n\t"
-            "lpm %B[crc], Z\n\t"
-            "eor %B[crc], %A[crc]\n\t"
-            "mov %A[crc], __tmp_reg__\n\t"
-            "dec %[n]\n\t"
-            "brne 1b\n\t"
-            : [crc] "+r"(crc), [data] "+x"(data), [n] "+r"(n)
-            : [table] "i"(CRC_TABLE)
-            : "r30", "r31");
-    }
     (void)i;
-    return crc;
+    return crc16_avr(crc, data, len);
 #else
     for (i = 0; i < len; ++i) {
         uint8_t index = (uint8_t)((crc >> 8) ^ data[i]);

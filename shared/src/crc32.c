@@ -1,5 +1,6 @@
 #include "tsa/crc32.h"
 
+#include "port/inline.h"
 #include "port/progmem.h"
 
 /* The 256-entry table of the reflected byte step, split into its four byte planes:
@@ -82,6 +83,10 @@ static const uint8_t CRC32_PLANES[4][256] TSA_ROM = {
     },
 };
 
+#ifdef __AVR__
+#include "port/crc32_avr.inc"
+#endif
+
 uint32_t tsa_crc32(uint32_t crc, const uint8_t *data, size_t len)
 {
     if (data == NULL) {
@@ -89,31 +94,7 @@ uint32_t tsa_crc32(uint32_t crc, const uint8_t *data, size_t len)
     }
     crc = ~crc;
 #ifdef __AVR__
-    /* Every frame byte passes here (telemetry at 1 kHz: ~60,000 a second): 25 cycles a byte.
-     * index = crc_0 ^ byte; crc = (crc >> 8) ^ table[index], one plane (flash page) a byte. */
-    while (len > 0) {
-        uint8_t n = len > 255u ? 255u : (uint8_t)len;
-        len -= n;
-        __asm__ volatile(
-            "1: ld r30, %a[data]+\n\t"
-            "eor r30, %A[crc]\n\t"
-            "ldi r31, hi8(%[table])\n\t"
-            "lpm %A[crc], Z\n\t"
-            "eor %A[crc], %B[crc]\n\t"
-            "inc r31\n\t"
-            "lpm %B[crc], Z\n\t"
-            "eor %B[crc], %C[crc]\n\t"
-            "inc r31\n\t"
-            "lpm %C[crc], Z\n\t"
-            "eor %C[crc], %D[crc]\n\t"
-            "inc r31\n\t"
-            "lpm %D[crc], Z\n\t"
-            "dec %[n]\n\t"
-            "brne 1b\n\t"
-            : [crc] "+r"(crc), [data] "+x"(data), [n] "+r"(n)
-            : [table] "i"(CRC32_PLANES)
-            : "r30", "r31");
-    }
+    crc = crc32_avr(crc, data, len);
 #else
     for (size_t i = 0; i < len; ++i) {
         uint8_t index = (uint8_t)((crc ^ data[i]) & 0xFFu);
