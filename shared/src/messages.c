@@ -4,6 +4,7 @@
 
 #include <stddef.h>
 
+#include "port/progmem.h"
 #include "tsa/frame.h"
 
 #define TSA_CHECK_SIZE(type, size) _Static_assert(sizeof(type) == (size), #type " size")
@@ -92,11 +93,7 @@ tsa_status_t tsa_msg_desc_get(uint8_t index, tsa_msg_desc_t *out)
 
 /* ---- fault bits and drive states ---- */
 
-#ifdef __AVR__
-#define TSA_TEXT_(text) NULL
-#else
-#define TSA_TEXT_(text) (text)
-#endif
+#define TSA_TEXT_(text) TSA_HOST_TEXT(text)
 
 #define TSA_FAULT_DESC_ROW_(NAME, name, bit, kind, text) {#name, TSA_TEXT_(text), (bit), TSA_FAULT_KIND_##kind, {0, 0}},
 #define TSA_FAULT_CHECK_ROW_(NAME, name, bit, kind, text) \

@@ -8,13 +8,8 @@
 #include "tsa/messages.h"
 #include "tsa/rig.h"
 
-/* Field names and units: text on the host (tsactl reads them through cffi), left out of the
- * AVR's flash (the firmware never prints them). */
-#ifdef __AVR__
-#define TSA_NAME(text) NULL
-#else
-#define TSA_NAME(text) (text)
-#endif
+/* Field names and units: text on the host only (port/progmem.h). */
+#define TSA_NAME(text) TSA_HOST_TEXT(text)
 
 _Static_assert(sizeof(tsa_params_global_t) == 44, "global block layout");
 _Static_assert(sizeof(tsa_params_channel_t) == 48, "channel block layout");

@@ -2,7 +2,9 @@
  * plain const memory elsewhere. Private to shared/src.
  *   static const uint16_t TABLE[256] TSA_ROM = {...};   x = TSA_ROM_WORD(&TABLE[i]);
  * TSA_ROM_ALIGNED(n): n-byte alignment on the AVR, where assembly loops index a table by its
- * low address byte; nothing elsewhere. */
+ * low address byte; nothing elsewhere.
+ * TSA_HOST_TEXT(text): a table's human-readable text on the host (tsactl reads it through cffi),
+ * NULL on the AVR, whose flash does not carry it (the firmware never prints it). */
 #ifndef TSA_PORT_PROGMEM_H
 #define TSA_PORT_PROGMEM_H
 
@@ -15,12 +17,14 @@
 #define TSA_ROM_BYTE(p) pgm_read_byte(p)
 #define TSA_ROM_WORD(p) pgm_read_word(p)
 #define TSA_ROM_COPY(dst, src, n) memcpy_P((dst), (src), (n))
+#define TSA_HOST_TEXT(text) NULL
 #else
 #define TSA_ROM
 #define TSA_ROM_ALIGNED(n)
 #define TSA_ROM_BYTE(p) (*(p))
 #define TSA_ROM_WORD(p) (*(p))
 #define TSA_ROM_COPY(dst, src, n) memcpy((dst), (src), (n))
+#define TSA_HOST_TEXT(text) (text)
 #endif
 
 #endif
