@@ -1,4 +1,4 @@
-// The arm's IMU: a BNO080 (SparkFun breakout) on the shared TWI bus at 0x4B, spoken to in SHTP
+// The arm's IMU: a BNO080 (SparkFun breakout) on the shared TWI bus (tsa/rig.h), spoken to in SHTP
 // (BNO080 datasheet 1000-3927 1.3.2, 1.4; docs/simulator.md "BNO080"). The driver runs in the
 // main loop (poll), one non-blocking TWI transaction at a time (twi_bus.h): wait for the part
 // (address NAKed while it boots), drain its start-up cargos, read its product ID, ask for the

@@ -1,4 +1,4 @@
-// The TWI (I2C) master shared by the bus's devices (ADS1115 at 0x48, BNO080 at 0x4B): one
+// The TWI (I2C) master shared by the bus's devices (ADS1115, BNO080: tsa/rig.h): one
 // interrupt-driven transaction at a time, each a whole write or a whole read (START, address,
 // bytes, STOP), never blocking. A client claims the idle bus with start(); the TWI ISR runs the
 // transaction byte by byte and calls the client's done() from the ISR when it ends (keep it short).

@@ -55,8 +55,8 @@ def session_options(f: Callable[..., Any]) -> Callable[..., Any]:
         *opts.stream_options(),
         click.option("--speed", type=click.FloatRange(0, 1000), default=None,
                      help="--sim: at most this many simulated seconds per wall second (default: 500 rows per wall "
-                          "second, 8 at the 16 ms tick; 0: as fast as the host allows, with --host-lead-ms 0 the "
-                          "unpaced board of earlier versions)."),
+                          "second, 8 at the 16 ms tick; 0: as fast as the host allows, with --host-lead-ms 0 an "
+                          "unpaced board)."),
         click.option("--realtime", is_flag=True, help="--sim: run at wall-clock speed (the same as --speed 1)."),
         click.option("--host-lead-ms", "host_lead_ms", type=click.FloatRange(0, 3_600_000), default=None,
                      help="--sim: pause the simulator while the host has sent nothing for this long, simulated ms "

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,8 +26,8 @@ import numpy as np
 from tsactl.device import protocol as p
 from tsactl.device.board import SPACE_CODES
 from tsactl.device.telemetry import tip_bend_direction_centideg
-from tsactl.experiments.session import (ExperimentError, ExperimentInterrupted, FloatArray, FullTelemetryBuffer,
-                                       TelemetryRecorder, played_window)
+from tsactl.experiments.session import (DeviceTime, ExperimentError, ExperimentInterrupted, FloatArray,
+                                       FullTelemetryBuffer, TelemetryRecorder, played_window)
 from tsactl.native.rig import RIG
 from tsactl.runs.trajectory import BEND_SPACE, Trajectory
 
@@ -129,7 +128,7 @@ class ArmRecording:
 ProgressFn = Callable[[float, float], None]  # (device seconds played, of total)
 
 
-class ArmSession:
+class ArmSession(DeviceTime):
     """A connected board (and on the simulated board its simulator) set up for the arm protocols.
 
     Construction refuses latched faults (unless ``clear_faults``), writes ARM_CHANNEL_PARAMS (with
@@ -168,16 +167,6 @@ class ArmSession:
         self.run_underruns: list[tuple[str, int]] = []
         self.move_underruns = 0
         self._wait(0.3)  # the IMU's first reports (it asks for them once enabled)
-
-    # ---- time ------------------------------------------------------------------------
-    def _wait(self, seconds: float) -> None:
-        if self.sim is not None:
-            self.sim.wait_sim_time(seconds)
-        else:
-            time.sleep(seconds)
-
-    def underran(self) -> list[tuple[str, int]]:
-        return [(name, n) for name, n in self.run_underruns if n > 0]
 
     # ---- moves -----------------------------------------------------------------------
     def measured_turns(self) -> FloatArray:

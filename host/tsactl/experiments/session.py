@@ -213,7 +213,27 @@ class Recording:
 ProgressFn = Callable[[float, float], None]
 
 
-class TcsSession:
+class DeviceTime:
+    """What the experiment sessions (TcsSession, the arm's ArmSession) share: waiting in device
+    time, and the runs that underran."""
+
+    sim: Any
+    run_underruns: list[tuple[str, int]]
+
+    def _wait(self, seconds: float) -> None:
+        """Let ``seconds`` of device time pass: on the simulated board in simulated time (a paced
+        simulator pauses while the host is silent, so a wall-clock sleep would not advance it)."""
+        if self.sim is not None:
+            self.sim.wait_sim_time(seconds)
+        else:
+            time.sleep(seconds)
+
+    def underran(self) -> list[tuple[str, int]]:
+        """The recorded runs that found the device's setpoint ring empty: (name, underrun ticks)."""
+        return [(name, n) for name, n in self.run_underruns if n > 0]
+
+
+class TcsSession(DeviceTime):
     """A connected board (and, on the simulated board, its simulator) set up for TCS protocols.
 
     ``sim`` is a ``tsactl.simboard.harness.SimulatedBoard`` or None (a real rig). Construction writes
@@ -315,18 +335,6 @@ class TcsSession:
             if truth["t_s"].size:
                 out["sim"] = float(self._sim_position_mm(truth["sensor_V"][-1:, self.channel - 1])[0])
         return out
-
-    def _wait(self, seconds: float) -> None:
-        """Let ``seconds`` of device time pass: on the simulated board in simulated time (a paced
-        simulator pauses while the host is silent, so a wall-clock sleep would not advance it)."""
-        if self.sim is not None:
-            self.sim.wait_sim_time(seconds)
-        else:
-            time.sleep(seconds)
-
-    def underran(self) -> list[tuple[str, int]]:
-        """The recorded runs that found the device's setpoint ring empty: (name, underrun ticks)."""
-        return [(name, n) for name, n in self.run_underruns if n > 0]
 
     # ---- streaming -----------------------------------------------------------------
     def measured_turns(self) -> float:
