@@ -1,19 +1,16 @@
 """The bicep's geometry (tsactl.experiments.bicep.BicepGeometry, host/sim/plant_bicep.c's cam): the
 elbow cam goes through the dissertation's three length/angle pairs (ch. 5.4), its length falls
 monotonically over the joint's range, and the inverse is the inverse; the simulator's constants are
-the same curve."""
+the rig's (tsa/rig.h), the same curve."""
 
 from __future__ import annotations
 
-import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tsactl.experiments.bicep import DISSERTATION, BicepGeometry
-
-ROOT = Path(__file__).resolve().parent.parent
+from tsactl.native.rig import RIG
 
 
 def test_cam_passes_through_the_dissertations_three_poses_and_inverts() -> None:
@@ -29,10 +26,10 @@ def test_cam_passes_through_the_dissertations_three_poses_and_inverts() -> None:
     np.testing.assert_allclose(g.angle_deg(lengths), angles, atol=1e-9)
 
 
-def test_simulator_constants_are_the_same_cam() -> None:
-    src = (ROOT / "host" / "sim" / "plant_bicep.c").read_text()
-    consts = {name: float(v) for name, v in re.findall(r"b->(cam_L\d_mm\w*) = ([0-9.]+);", src)}
+def test_the_rigs_cam_is_the_dissertations_curve() -> None:
+    # the host's BicepGeometry() and the simulator's plant read tsa/rig.h's cam (the simulator's
+    # defaults against the rig: tests/test_rig.py)
     g = BicepGeometry.from_dissertation()
-    assert consts["cam_L0_mm"] == pytest.approx(g.L0_mm, abs=1e-3)
-    assert consts["cam_L1_mm_per_rad"] == pytest.approx(g.L1_mm_per_rad, abs=1e-3)
-    assert consts["cam_L2_mm_per_rad2"] == pytest.approx(g.L2_mm_per_rad2, abs=1e-3)
+    assert RIG.bicep_cam_mm == pytest.approx((g.L0_mm, g.L1_mm_per_rad, g.L2_mm_per_rad2), abs=1e-3)
+    default = BicepGeometry()
+    assert (default.L0_mm, default.L1_mm_per_rad, default.L2_mm_per_rad2) == RIG.bicep_cam_mm

@@ -107,8 +107,8 @@ def test_the_simulated_rig_wires_the_rigs_sensors_and_reports_its_truth_layout()
 
 # The datasheets' and the dissertation's figures, the independent reference of the rig's newer
 # constants: the FSR 400 series' typical curve (Interlink data sheet, as the Adafruit FSR guide
-# tabulates it), the SparkFun BNO080 breakout's default address (SA0 high), the bicep's cam
-# through the three (length, angle) pairs of ch. 5.4.
+# tabulates it), the SparkFun BNO080 breakout's default address (SA0 high); the bicep's cam
+# against ch. 5.4's three (length, angle) pairs: tests/test_bicep_geometry.py.
 FSR_DATASHEET_N = (0.2, 1.0, 10.0, 100.0)
 FSR_DATASHEET_OHM = (30e3, 6e3, 1e3, 250.0)
 
@@ -118,16 +118,6 @@ def test_the_arm_sensors_are_the_datasheets():
     assert RIG.fsr_adc_pins == (1, 2, 3) and RIG.finger_adc_pin not in RIG.fsr_adc_pins
     assert RIG.fsr_curve_n == FSR_DATASHEET_N and RIG.fsr_curve_ohm == FSR_DATASHEET_OHM
     assert RIG.fsr_rm_ohm == 3300.0
-
-
-def test_the_bicep_cam_passes_through_the_dissertations_pairs():
-    from tsactl.experiments.bicep import DISSERTATION, BicepGeometry
-
-    fitted = BicepGeometry.from_dissertation()
-    assert BicepGeometry().L0_mm == RIG.bicep_cam_mm[0]
-    for got, want in zip(RIG.bicep_cam_mm, (fitted.L0_mm, fitted.L1_mm_per_rad, fitted.L2_mm_per_rad2)):
-        assert got == pytest.approx(want, rel=1e-5)
-    assert BicepGeometry().length_mm(DISSERTATION["angle_twisted_deg"]) == pytest.approx(135.0, abs=1e-3)
 
 
 def test_the_device_defaults_and_the_cli_read_the_rig():
