@@ -1,4 +1,4 @@
-// The arm's IMU: a BNO080 (SparkFun breakout) on the shared TWI bus at 0x4B, spoken to in SHTP
+// The arm's IMU: a BNO080 (SparkFun breakout) on the shared TWI bus (tsa/rig.h), spoken to in SHTP
 // (BNO080 datasheet 1000-3927 1.3.2, 1.4; docs/simulator.md "BNO080"). The driver runs in the
 // main loop (poll), one non-blocking TWI transaction at a time (twi_bus.h): wait for the part
 // (address NAKed while it boots), drain its start-up cargos, read its product ID, ask for the
@@ -14,6 +14,7 @@
 #include <stdint.h>
 
 #include "tsa/params.h"
+#include "tsa/rig.h"
 
 // The core build (TSA_FW_MODELS=0, the RAM budget) leaves the driver out: TSA_SENSOR_IMU is then
 // accepted and does nothing (state 0, telemetry fields TSA_TELEMETRY_NONE).
@@ -27,7 +28,7 @@
 
 namespace imu {
 
-#define FW_IMU_ADDRESS 0x4Bu        // SparkFun breakout default (SA0 high)
+#define FW_IMU_ADDRESS TSA_RIG_IMU_ADDRESS  // 7-bit TWI address (tsa/rig.h)
 #define FW_IMU_INTERVAL_US 10000UL  // rotation vector report interval (100 Hz)
 
 // What telemetry carries (atomic copy; angles in 0.01 deg, TSA_TELEMETRY_NONE before a report).

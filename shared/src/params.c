@@ -8,13 +8,8 @@
 #include "tsa/messages.h"
 #include "tsa/rig.h"
 
-/* Field names and units: text on the host (tsactl reads them through cffi), left out of the
- * AVR's flash (the firmware never prints them). */
-#ifdef __AVR__
-#define TSA_NAME(text) NULL
-#else
-#define TSA_NAME(text) (text)
-#endif
+/* Field names and units: text on the host only (port/progmem.h). */
+#define TSA_NAME(text) TSA_HOST_TEXT(text)
 
 _Static_assert(sizeof(tsa_params_global_t) == 44, "global block layout");
 _Static_assert(sizeof(tsa_params_channel_t) == 48, "channel block layout");
@@ -95,7 +90,7 @@ static const tsa_param_field_t ADAPTIVE_FIELDS[] TSA_ROM = {
     FIELD(tsa_params_adaptive_t, hx711_offset_counts, TSA_PARAM_T_F32, -8388608.0f, 8388607.0f, "counts"),
     FIELD(tsa_params_adaptive_t, sensor_timeout_ms, TSA_PARAM_T_U16, 10, 5000, "ms"),
     FIELD(tsa_params_adaptive_t, controller, TSA_PARAM_T_U8, 0, TSA_ADAPTIVE_CONTROLLER_COUNT - 1, ""),
-    FIELD(tsa_params_adaptive_t, hx711_pulses, TSA_PARAM_T_U8, 25, 27, "pulses"),
+    FIELD(tsa_params_adaptive_t, hx711_pulses, TSA_PARAM_T_U8, TSA_HX711_PULSES_MIN, TSA_HX711_PULSES_MAX, "pulses"),
 };
 
 #define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
@@ -263,11 +258,11 @@ tsa_status_t tsa_params_adaptive_default(tsa_params_adaptive_t *p)
     p->bound_factor = 4.0f;
     p->kp_v_per_rad = 0.5f;
     p->kff_v_s_per_rad = 9.21f * 7.6e-6f / 14.6e-3f + 14.6e-3f;
-    p->hx711_n_per_count = 1.0f / 20000.0f; /* the rig's load cell: 20,000 counts per N at gain 128 */
+    p->hx711_n_per_count = (float)(1.0 / TSA_RIG_HX711_COUNTS_PER_N); /* the rig's load cell */
     p->hx711_offset_counts = 0.0f;
     p->sensor_timeout_ms = 300;
     p->controller = TSA_ADAPTIVE_MRAC;
-    p->hx711_pulses = 25;
+    p->hx711_pulses = TSA_HX711_PULSES_MIN; /* channel A, gain 128 */
     return TSA_OK;
 }
 

@@ -16,6 +16,7 @@ from typing import Any
 
 import click
 
+from tsactl.commands import _experiment_options as opts
 from tsactl.commands._link_options import connect
 from tsactl.commands.experiment import (_interrupted_exit, _stop_on_signals, check_underruns, experiment,
                                         experiment_errors, pacing_text, progress_bar, run_report)
@@ -23,39 +24,24 @@ from tsactl.commands.experiment import (_interrupted_exit, _stop_on_signals, che
 
 def arm_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """--port / --sim, the link options, the arm's controller and the output options."""
-    opts = [
-        click.option("--port", "-p", "port", envvar="TSACTL_PORT", default=None,
-                     help="Serial port or pyserial URL of the board; env TSACTL_PORT. Or --sim."),
-        click.option("--sim", is_flag=True, help="Start a simulated board (the arm plant on channels 1-3)."),
+    return opts.apply(f, [
+        *opts.board_options("Start a simulated board (the arm plant on channels 1-3)."),
         click.option("--imu-noise-deg", type=click.FloatRange(0, 20), default=None,
                      help="--sim: the simulated BNO080's RMS orientation error (default: the simulator's 3.5 deg, "
                           "the datasheet's)."),
         click.option("--kp", "kp_v_per_rev", type=click.FloatRange(0, 100), default=None,
                      help="Kp of the arm's motors, V/rev (default: the experiment's, see docs/manipulator.md)."),
-        click.option("--baud", type=int, default=1_000_000, show_default=True, help="Baud rate."),
-        click.option("--reset/--no-reset", "reset", default=None, help="Reset the board on open (see docs/cli.md)."),
-        click.option("--boot-timeout", "boot_timeout_s", type=float, default=4.0, show_default=True,
-                     help="Wall seconds to wait for the boot announcement after a reset."),
-        click.option("--timeout", "reply_timeout_s", type=float, default=2.0, show_default=True,
-                     help="Wall seconds to wait for a reply (retries included)."),
-        click.option("--lease-ms", "lease_timeout_ms", type=click.IntRange(0, 60000), default=None,
-                     help="Host lease (default: 10000 with --sim, else the board's own)."),
-        click.option("--pipeline", type=click.IntRange(1, 2), default=None,
-                     help="Stream commands in flight (default: 2 with --sim, else 1)."),
+        *opts.connection_options(),
+        *opts.stream_options(),
         click.option("--speed", type=click.FloatRange(0, 1000), default=None,
                      help="--sim: at most this many simulated seconds per wall second (default: 500 rows per wall s)."),
-        click.option("--allow-underruns", is_flag=True,
-                     help="Accept runs in which the device found its setpoint ring empty (reported, exit 0)."),
-        click.option("--clear-faults", is_flag=True, help="Clear the arm channels' latched faults before starting."),
+        *opts.run_end_options("the arm channels'"),
         click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
                      help="Directory for the log, the JSON summary and the plot (default build/<experiment>)."),
         click.option("--plot/--no-plot", default=True, show_default=True, help="Write the figure's PNG."),
         click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON."),
-        click.option("--quiet", "-q", is_flag=True, help="No progress display."),
-    ]
-    for opt in reversed(opts):
-        f = opt(f)
-    return f
+        opts.quiet_option(),
+    ])
 
 
 @contextlib.contextmanager
@@ -63,13 +49,8 @@ def open_arm_session(kw: dict[str, Any], tick_period_us: int, kp_default: float 
     """An ArmSession on ``--port`` or on a simulated board with the arm plant."""
     from tsactl.experiments.arm_session import ArmSession  # noqa: PLC0415
 
-    port, sim = kw["port"], kw["sim"]
-    if sim and port is not None:
-        ctx = click.get_current_context(silent=True)
-        if ctx is not None and ctx.get_parameter_source("port") == click.core.ParameterSource.ENVIRONMENT:
-            port = None
-    if sim == (port is not None):
-        raise click.UsageError("give exactly one of --port (a board) or --sim (a simulated board)")
+    sim = kw["sim"]
+    port = opts.chosen_port(kw["port"], sim)
     if not sim and (kw["speed"] is not None or kw["imu_noise_deg"] is not None):
         raise click.UsageError("--speed and --imu-noise-deg set the simulated board: they need --sim")
     with contextlib.ExitStack() as stack:
@@ -159,8 +140,7 @@ def _steps_options(f: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--step", type=float, default=1.0, show_default=True, help="Step, turns."),
         click.option("--pause-s", type=float, default=2.0, show_default=True, help="Hold at each level, s."),
         click.option("--cycles", type=click.IntRange(1, 100), default=1, show_default=True),
-        click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=16000, show_default=True,
-                     help="Control period."),
+        opts.tick_us_option(16000, "Control period."),
     ]):
         f = opt(f)
     return f
@@ -216,7 +196,7 @@ def arm_force_cmd(**kw: Any) -> None:
 @click.option("--count", type=click.IntRange(1, 10000), default=15, show_default=True, help="Random setpoints.")
 @click.option("--hold-s", type=float, default=4.0, show_default=True, help="Hold of each setpoint, s.")
 @click.option("--seed", type=int, default=1, show_default=True, help="Seed of the random setpoints.")
-@click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=16000, show_default=True)
+@opts.tick_us_option(16000)
 @_from_log
 @arm_options
 @experiment_errors
@@ -238,8 +218,7 @@ def arm_multi_tsa_cmd(count: int, hold_s: float, seed: int, **kw: Any) -> None:
 @click.option("--count", type=click.IntRange(1, 10000), default=15, show_default=True, help="Random targets.")
 @click.option("--hold-s", type=float, default=4.0, show_default=True, help="Hold of each target, s.")
 @click.option("--seed", type=int, default=1, show_default=True, help="Seed of the random targets.")
-@click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=8000, show_default=True,
-              help="Control period (ch. 2.5.4: 8 ms).")
+@opts.tick_us_option(8000, "Control period (ch. 2.5.4: 8 ms).")
 @_from_log
 @arm_options
 @experiment_errors
@@ -263,7 +242,7 @@ def arm_open_loop_cmd(count: int, hold_s: float, seed: int, **kw: Any) -> None:
 @click.option("--volts", type=float, default=3.6, show_default=True, help="Step voltage, V.")
 @click.option("--step-s", type=float, default=9.0, show_default=True, help="Duration of the step, s.")
 @click.option("--pretwist", type=float, default=3.0, show_default=True, help="Turns before the step (P control).")
-@click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=16000, show_default=True)
+@opts.tick_us_option(16000)
 @_from_log
 @arm_options
 @experiment_errors
