@@ -217,13 +217,16 @@ def test_rotation_vector_reports_follow_the_true_bend(arm_board) -> None:
         assert np.max(np.abs(q14(c[9:17]) - expected)) <= 2.0 / 16384
         assert struct.unpack_from("<h", c, 17)[0] == 0  # accuracy estimate (Q12 rad): no error configured
     # timebase reference: the report's age, in 100 us ticks, when it became the next to read (the
-    # moment H_INTN would assert). Reports queue unread for 55 ms: the first was next at once (0);
-    # the second, made at most 20 ms after the queue emptied, waited for the first to be read,
-    # after the 55 ms: at least 35 ms.
-    drain(arm_board)
-    arm_board.wait_sim_time(0.055)
+    # moment H_INTN would assert). At a 50 ms interval the reads outpace the reports however slow
+    # the host is (the simulator runs free while the host waits on the line), so the drain empties
+    # the queue. Reports then queue unread for 160 ms: the first was next at once (0); the second,
+    # made at most 100 ms after the queue emptied, waited for the first to be read: at least 60 ms.
+    send_cargo(arm_board, 2, 1, set_feature(0x05, 50_000))
+    arm_board.wait_sim_time(0.06)
+    assert len(drain(arm_board)) < 40  # the queue emptied
+    arm_board.wait_sim_time(0.16)
     deltas = [struct.unpack_from("<i", c, 1)[0] for ch, _, c in drain(arm_board) if ch == 3]
-    assert len(deltas) >= 5 and deltas[0] == 0 and deltas[1] >= 350 and min(deltas) >= 0
+    assert len(deltas) >= 3 and deltas[0] == 0 and deltas[1] >= 600 and min(deltas) >= 0
 
 
 def test_interval_clamps_to_400_hz_and_game_rotation_vector_has_no_accuracy(arm_board) -> None:
