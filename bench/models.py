@@ -31,6 +31,7 @@ AVR_CALLS: dict[int, str] = {
     10: "tsa_reduced_deriv (2.35)",
     11: "tsa_rk4_step of (2.35)",
     12: "tsa_compliant_kinetostatic (4.1)-(4.2)",
+    13: "tsa_manip_inverse3_turns (the device's prepared inverse)",
 }
 
 

@@ -24,6 +24,7 @@ int main(void)
     tsa_reduced_params_t red;
     tsa_compliant_params_t comp;
     tsa_kin_recursive_t rec;
+    tsa_manip_inverse3_plan_t plan;
     float out, a, c, b;
     float th3[3];
     float x[2];
@@ -50,6 +51,8 @@ int main(void)
     MARK(10); status_sink = tsa_reduced_deriv(&red, x, in_volts, th3); MARK(0); sink = th3[1];
     MARK(11); status_sink = tsa_rk4_step(tsa_reduced_deriv_fn, &red, x, 2u, in_volts, 1e-3f); MARK(0); sink = x[0];
     MARK(12); status_sink = tsa_compliant_kinetostatic(&comp, in_theta, in_load, &out, &a); MARK(0); sink = out;
+    status_sink = tsa_manip_inverse3_prepare(&manip, dir, &plan);
+    MARK(13); status_sink = tsa_manip_inverse3_turns(&plan, in_beta, in_alpha, th3); MARK(0); sink = th3[0];
     GPIOR1 = 1; /* done */
     cli();
     sleep_enable();

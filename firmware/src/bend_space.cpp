@@ -12,6 +12,39 @@ namespace {
 const float SAFE_BEND_RAD = (float)(M_PI / 3.0);
 const float TWO_PI = (float)(2.0 * M_PI);
 const float ALPHA_MIN = (float)(-M_PI / 6.0);  // the inverse's domain: [-pi/6, 11 pi/6)
+
+// The prepared inverse of the string the plan was made for (channel 0's L0, r0 and radius model,
+// the three twist directions); remade when a row finds them changed.
+tsa_manip_inverse3_plan_t plan;
+float plan_r0_m;
+bool plan_ready;
+
+bool plan_matches(const tsa_params_channel_t ch[TSA_NUM_CHANNELS])
+{
+    return plan_ready && plan.L0_m == ch[0].tsa_L0_m && plan_r0_m == ch[0].tsa_r0_m &&
+           plan.variable_radius == ch[0].tsa_variable_radius && plan.direction[0] == ch[0].tsa_direction &&
+           plan.direction[1] == ch[1].tsa_direction && plan.direction[2] == ch[2].tsa_direction;
+}
+
+tsa_status_t make_plan(const tsa_params_channel_t ch[TSA_NUM_CHANNELS])
+{
+    // The three TSAs share channel 0's string (the model's identical TSAs); each its own twist direction.
+    tsa_manip_params_t p;
+    p.tsa.L0_m = ch[0].tsa_L0_m;
+    p.tsa.r0_m = ch[0].tsa_r0_m;
+    p.tsa.variable_radius = ch[0].tsa_variable_radius;
+    p.X0_m = TSA_ROBOT_X0_M;
+    p.delta_m = TSA_ROBOT_DELTA_M;
+    p.R_m = TSA_ROBOT_ARM_R_M;
+    const int8_t direction[3] = {ch[0].tsa_direction, ch[1].tsa_direction, ch[2].tsa_direction};
+    plan_ready = false;
+    tsa_status_t st = tsa_manip_inverse3_prepare(&p, direction, &plan);
+    if (st == TSA_OK) {
+        plan_r0_m = ch[0].tsa_r0_m;
+        plan_ready = true;
+    }
+    return st;
+}
 }  // namespace
 
 tsa_status_t mask_of(uint8_t mask, const tsa_params_channel_t ch[TSA_NUM_CHANNELS], uint8_t *bend_mask,
@@ -54,28 +87,19 @@ tsa_status_t to_turns(const tsa_params_channel_t ch[TSA_NUM_CHANNELS], float bet
         beta_rad = 0.0f;
         *clamped = true;
     }
-    alpha_rad -= TWO_PI * floorf((alpha_rad - ALPHA_MIN) / TWO_PI);
-    if (alpha_rad < ALPHA_MIN || alpha_rad >= ALPHA_MIN + TWO_PI) {
-        alpha_rad = ALPHA_MIN;  // rounding at the wrap
+    if (!(alpha_rad >= ALPHA_MIN && alpha_rad < ALPHA_MIN + TWO_PI)) {
+        alpha_rad -= TWO_PI * floorf((alpha_rad - ALPHA_MIN) / TWO_PI);
+        if (alpha_rad < ALPHA_MIN || alpha_rad >= ALPHA_MIN + TWO_PI) {
+            alpha_rad = ALPHA_MIN;  // rounding at the wrap
+        }
     }
-    // The three TSAs share channel 0's string (the model's identical TSAs); each its own twist direction.
-    tsa_manip_params_t p;
-    p.tsa.L0_m = ch[0].tsa_L0_m;
-    p.tsa.r0_m = ch[0].tsa_r0_m;
-    p.tsa.variable_radius = ch[0].tsa_variable_radius;
-    p.X0_m = TSA_ROBOT_X0_M;
-    p.delta_m = TSA_ROBOT_DELTA_M;
-    p.R_m = TSA_ROBOT_ARM_R_M;
-    const int8_t direction[3] = {ch[0].tsa_direction, ch[1].tsa_direction, ch[2].tsa_direction};
-    float theta[3];
-    tsa_status_t st = tsa_manip_inverse3(&p, beta_rad, alpha_rad, direction, theta);
-    if (st != TSA_OK) {
-        return st;
+    if (!plan_matches(ch)) {
+        tsa_status_t st = make_plan(ch);
+        if (st != TSA_OK) {
+            return st;
+        }
     }
-    for (uint8_t i = 0; i < 3; ++i) {
-        turns[i] = theta[i] * (float)(1.0 / (2.0 * M_PI));
-    }
-    return TSA_OK;
+    return tsa_manip_inverse3_turns(&plan, beta_rad, alpha_rad, turns);
 }
 
 void flag_clamped()

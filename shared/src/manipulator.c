@@ -289,3 +289,144 @@ tsa_status_t tsa_manip_inverse3(const tsa_manip_params_t *p, float beta_rad, flo
     for (i = 0u; i < TSA_MANIP_N_TSA; ++i) theta_rad[i] = th[i];
     return TSA_OK;
 }
+
+/* Two-part angles: HI (the nearest float, the constants above) + LO is the angle to ~1e-15 rad;
+ * x - HI is exact for x within a factor 2 of HI (Sterbenz), so an offset from a TSA's direction
+ * keeps its relative accuracy however small it is. */
+#define FAST_PI_6_LO -1.457046306e-08f
+#define FAST_HALF_PI_LO -4.371138829e-08f
+#define FAST_SEVEN_PI_6_LO 1.721604548e-08f
+#define FAST_ELEVEN_PI_6_LO 1.973527759e-07f
+#define FAST_PI_HI 3.141592741e+00f
+#define FAST_PI_LO -8.742277657e-08f
+#define TWO_OVER_SQRT3_F 1.15470053837925152902f
+#define FOLD_L_RATIO_F 0.57735026918962576f     /* tsa_kin.c: the variable radius folds at L = L0 / sqrt 3 */
+
+/* sin x for 0 <= x <= pi/2: x P(x^2), P of degree 3 fitted for the least largest relative error
+ * (1.2e-6; 1.4e-6 with float rounding). */
+static float sin_quadrant(float x)
+{
+    float x2 = x * x;
+    float p = -1.8524407642e-04f;
+    p = p * x2 + 8.3132609725e-03f;
+    p = p * x2 - 1.6665683687e-01f;
+    p = p * x2 + 9.9999922514e-01f;
+    return p * x;
+}
+
+/* The bits of a float as an int32: for floats >= +0 (and any float against a positive one) they
+ * order as the floats do, and a compare costs a few cycles instead of a library call on the AVR.
+ * Equal bits: equal floats (apart from -0 and NaN, which callers rule out). */
+static int32_t ord_of(float v)
+{
+    union {
+        float f;
+        int32_t i;
+    } u;
+    u.f = v;
+    return u.i;
+}
+
+/* sin d for 0 <= d <= 2 pi / 3 (a region's offset). */
+static float sin_offset(float d)
+{
+    if (ord_of(d) > ord_of(HALF_PI_F)) d = (FAST_PI_HI - d) + FAST_PI_LO;
+    return sin_quadrant(d);
+}
+
+tsa_status_t tsa_manip_inverse3_prepare(const tsa_manip_params_t *p, const int8_t direction[3],
+                                        tsa_manip_inverse3_plan_t *plan)
+{
+    float k;
+    uint8_t i;
+    tsa_status_t st;
+    if (direction == 0 || plan == 0) return TSA_ERR_NULL;
+    st = tsa_manip_params_check(p);
+    if (st != TSA_OK) return st;
+    for (i = 0u; i < TSA_MANIP_N_TSA; ++i) {
+        if (direction[i] != 1 && direction[i] != -1) return TSA_ERR_DOMAIN;
+    }
+    k = 1.0f / (TWO_PI_F * p->tsa.r0_m);
+    if (p->tsa.variable_radius) k /= sqrtf(p->tsa.L0_m);
+    plan->slack_m = slack_of(p);
+    plan->R_m = p->R_m;
+    plan->L0_m = p->tsa.L0_m;
+    plan->k_per_m = k * TWO_OVER_SQRT3_F;
+    plan->L0_k = p->tsa.L0_m * k;
+    plan->turns_per_root = k;
+    for (i = 0u; i < TSA_MANIP_N_TSA; ++i) plan->direction[i] = direction[i];
+    plan->variable_radius = p->tsa.variable_radius;
+    return TSA_OK;
+}
+
+tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, float beta_rad, float alpha_rad,
+                                      float turns[3])
+{
+    float s[TSA_MANIP_N_TSA] = {0.0f, 0.0f, 0.0f}; /* contraction / K: at most two non-zero */
+    float out[TSA_MANIP_N_TSA];
+    float cr, kc, ck, root;
+    int32_t ob, oa;
+    uint8_t i;
+    if (plan == 0 || turns == 0) return TSA_ERR_NULL;
+    /* tsa_manip_check_bend / _check_direction (-0 is 0; a NaN fails the range, then is told apart) */
+    ob = ord_of(beta_rad);
+    if (ob == INT32_MIN) ob = 0;
+    if (ob < 0 || ob > ord_of(HALF_PI_F)) return isnan(beta_rad) ? TSA_ERR_NAN : TSA_ERR_DOMAIN;
+    if (!(alpha_rad >= -PI_6_F && alpha_rad <= ELEVEN_PI_6_F)) return isnan(alpha_rad) ? TSA_ERR_NAN : TSA_ERR_DOMAIN;
+    oa = ord_of(alpha_rad); /* alpha >= -pi/6 from here: negative alphas order below every positive */
+    /* resultant_of with the plan's constants */
+    cr = plan->slack_m + beta_rad * plan->R_m;
+    if (ord_of(cr) < 0) {
+        if (cr < -4.0f * TSA_FLOAT_EPS * plan->L0_m) return TSA_ERR_UNREACHABLE;
+        cr = 0.0f;
+    }
+    if (!(ord_of(cr) < ord_of(plan->L0_m))) return TSA_ERR_DOMAIN;
+    /* The region [a, b) and its TSAs (index 0: TSA 1 at pi/2, 1: TSA 2 at 7pi/6, 2: TSA 3 at -pi/6);
+     * the boundary directions themselves: a single TSA (2.39). s = 1 / (2 / sqrt 3) there. */
+    if (oa == ord_of(HALF_PI_F)) {
+        s[0] = SQRT3_2_F;
+    } else if (oa == ord_of(SEVEN_PI_6_F)) {
+        s[1] = SQRT3_2_F;
+    } else if (oa == ord_of(-PI_6_F) || oa == ord_of(ELEVEN_PI_6_F)) {
+        s[2] = SQRT3_2_F;
+    } else {
+        float from_a, to_b;
+        uint8_t start, end;
+        if (oa < ord_of(HALF_PI_F)) { /* (2.37): TSAs 3 and 1 */
+            start = 2u; end = 0u;
+            from_a = (alpha_rad + PI_6_F) + FAST_PI_6_LO;
+            to_b = (HALF_PI_F - alpha_rad) + FAST_HALF_PI_LO;
+        } else if (oa < ord_of(SEVEN_PI_6_F)) { /* (2.38): TSAs 1 and 2 */
+            start = 0u; end = 1u;
+            from_a = (alpha_rad - HALF_PI_F) - FAST_HALF_PI_LO;
+            to_b = (SEVEN_PI_6_F - alpha_rad) + FAST_SEVEN_PI_6_LO;
+        } else { /* (2.39): TSAs 2 and 3 */
+            start = 1u; end = 2u;
+            from_a = (alpha_rad - SEVEN_PI_6_F) - FAST_SEVEN_PI_6_LO;
+            to_b = (ELEVEN_PI_6_F - alpha_rad) + FAST_ELEVEN_PI_6_LO;
+        }
+        /* the TSA at a takes the share of the way still to go to b, the TSA at b the way from a */
+        s[start] = sin_offset(ord_of(to_b) > 0 ? to_b : 0.0f);
+        s[end] = sin_offset(ord_of(from_a) > 0 ? from_a : 0.0f);
+    }
+    /* (2.40) in turns: k sqrt(C (2 L0 - C)), or k sqrt(C (2 L0 - C) (L0 - C)) with the variable
+     * radius (k from the plan), C = K s and kc = k K, so that ck = k C. */
+    kc = cr * plan->k_per_m;
+    for (i = 0u; i < TSA_MANIP_N_TSA; ++i) {
+        root = 0.0f;
+        if (ord_of(s[i]) != 0) {
+            ck = kc * s[i];
+            if (!(ord_of(ck) < ord_of(plan->L0_k))) return TSA_ERR_UNREACHABLE;
+            root = ck * ((plan->L0_k - ck) + plan->L0_k);
+            if (plan->variable_radius) {
+                float len = plan->L0_m - ck / plan->turns_per_root;
+                if (!(len > FOLD_L_RATIO_F * plan->L0_m)) return TSA_ERR_UNREACHABLE;
+                root *= len;
+            }
+            root = sqrtf(root);
+        }
+        out[i] = plan->direction[i] < 0 ? -root : root;
+    }
+    for (i = 0u; i < TSA_MANIP_N_TSA; ++i) turns[i] = out[i];
+    return TSA_OK;
+}

@@ -44,6 +44,7 @@ from tsactl.models.manipulator import (
     single_tsa_inverse,
     three_tsa_forward,
     three_tsa_inverse,
+    three_tsa_inverse_device,
 )
 from tsactl.models.robot_params import TABLE_2_2, CompliantParams, RobotParams, TSAParams
 
@@ -53,5 +54,5 @@ __all__ = [
     "compliant_deriv", "compliant_kinetostatic", "compliant_simulate", "contraction", "jacobian", "jacobian_lin",
     "length", "lin_tolerance", "lin_turns_limit", "lin_utilisation", "radius", "radius_from_length", "radius_rate",
     "recursive_length", "reduced_deriv", "reduced_simulate", "single_tsa_inverse", "status_name",
-    "three_tsa_forward", "three_tsa_inverse", "turns_from_contraction", "turns_from_length",
+    "three_tsa_forward", "three_tsa_inverse", "three_tsa_inverse_device", "turns_from_contraction", "turns_from_length",
 ]

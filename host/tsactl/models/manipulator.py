@@ -22,7 +22,7 @@ from tsactl.models._c_arrays import (
     _theta_domain,
 )
 from tsactl.models.robot_params import TABLE_2_2, RobotParams
-from tsactl.native._tsa_c import lib
+from tsactl.native._tsa_c import ffi, lib
 
 RateModel = Literal["complete", "conventional", "linearised"]
 DIRECTION_DOMAIN = "[-pi/6, 11pi/6] rad"
@@ -137,3 +137,32 @@ def three_tsa_inverse(beta_rad: ArrayLike, alpha_rad: ArrayLike, robot: RobotPar
          {"beta_rad": lambda v: int(lib.tsa_manip_check_bend(v)),
           "alpha_rad": lambda v: int(lib.tsa_manip_check_direction(v))})
     return out.astype(np.float64) / TWO_PI
+
+
+def three_tsa_inverse_device(beta_rad: ArrayLike, alpha_rad: ArrayLike, robot: RobotParams = TABLE_2_2,
+                             direction: tuple[int, int, int] = (1, 1, 1)) -> FloatArray:
+    """The device's bending-space inverse (``tsa_manip_inverse3_prepare`` / ``_turns``: polynomial
+    sines, no library trigonometry): turns (..., 3), equal to :func:`three_tsa_inverse` within
+    ``TSA_MANIP_FAST_TURNS_ABS + TSA_MANIP_FAST_TURNS_REL |turns|`` (docs/manipulator.md)."""
+    _check_type("robot", robot, RobotParams)
+    b = _floats("beta_rad", beta_rad)
+    a = _floats("alpha_rad", alpha_rad)
+    b, a = np.broadcast_arrays(b, a)
+    d = _directions("three_tsa_inverse_device", "direction", direction)
+    if d.shape != (3,):
+        raise ValueError(f"three_tsa_inverse_device: direction must be three +-1, got {d.shape}")
+    plan = ffi.new("tsa_manip_inverse3_plan_t *")
+    dirs = ffi.new("int8_t[3]", [int(v) for v in d])
+    status = lib.tsa_manip_inverse3_prepare(_manip_struct(robot), dirs, plan)
+    if status != lib.TSA_OK:
+        _run("three_tsa_inverse_device", lambda n, bad: status, 1, (), [], "the robot's parameters")
+    bin_, ain = _f32(b), _f32(a)
+    out = np.empty(b.shape + (3,), dtype=np.float32)
+    _run("three_tsa_inverse_device",
+         lambda n, bad: lib.tsa_glue_manip_inverse3_turns(plan, _buf(bin_, "float"), _buf(ain, "float"),
+                                                          _buf(out, "float"), n, bad),
+         b.size, b.shape, [("beta_rad", b), ("alpha_rad", a)],
+         f"beta_rad in {BEND_DOMAIN}, alpha_rad in {DIRECTION_DOMAIN}",
+         {"beta_rad": lambda v: int(lib.tsa_manip_check_bend(v)),
+          "alpha_rad": lambda v: int(lib.tsa_manip_check_direction(v))})
+    return out.astype(np.float64)

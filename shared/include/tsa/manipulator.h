@@ -70,6 +70,36 @@ tsa_status_t tsa_manip_inverse3_contraction(const tsa_manip_params_t *p, float b
 tsa_status_t tsa_manip_inverse3(const tsa_manip_params_t *p, float beta_rad, float alpha_rad,
                                 const int8_t direction[3], float theta_rad[3]);
 
+/* The three-TSA inverse prepared for one arm (the device's bending space): the parameters and
+ * twist directions checked and folded into constants once, so that a (beta, alpha) row costs two
+ * polynomial sines and two square roots (no library trigonometry, no division). For identical
+ * TSAs 120 deg apart, (2.37)-(2.39) are C_start = K sin(alpha - a), C_end = K sin(b - alpha) with
+ * K = (2/sqrt 3) C_res and [a, b) the region's TSA directions; the offsets from a and b are taken
+ * with two-part constants, so an almost idle TSA's contraction keeps its relative accuracy (where
+ * the square root of (2.40) amplifies an absolute error). Same domain and status codes as
+ * tsa_manip_inverse3; the result in turns. Agreement with tsa_manip_inverse3 (docs/manipulator.md):
+ * |turns - theta / (2 pi)| <= TSA_MANIP_FAST_TURNS_ABS + TSA_MANIP_FAST_TURNS_REL |turns|. */
+typedef struct {
+    float slack_m;        /* L0 - X0 - delta: the resultant contraction at beta = 0 */
+    float R_m;
+    float L0_m;
+    float k_per_m;        /* k 2 / sqrt 3: k (turns per root, below) times (2.37)-(2.39)'s 1 / cos(pi/6) */
+    float L0_k;           /* L0 k */
+    float turns_per_root; /* k = 1 / (2 pi r0), or 1 / (2 pi r0 sqrt(L0)) with the variable radius */
+    int8_t direction[3];
+    uint8_t variable_radius;
+} tsa_manip_inverse3_plan_t;
+
+/* cffi-skip-begin */
+#define TSA_MANIP_FAST_TURNS_ABS 2e-6f
+#define TSA_MANIP_FAST_TURNS_REL 1e-6f
+/* cffi-skip-end */
+
+tsa_status_t tsa_manip_inverse3_prepare(const tsa_manip_params_t *p, const int8_t direction[3],
+                                        tsa_manip_inverse3_plan_t *plan);
+tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, float beta_rad, float alpha_rad,
+                                      float turns[3]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -152,6 +152,17 @@ tsa_status_t tsa_glue_manip_inverse3(const tsa_manip_params_t *p, const float *b
     return TSA_OK;
 }
 
+tsa_status_t tsa_glue_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, const float *beta_rad,
+                                           const float *alpha_rad, float *turns3, uint32_t n, uint32_t *bad_index)
+{
+    uint32_t i;
+    if (bad_index == 0) return TSA_ERR_NULL;
+    *bad_index = 0u;
+    if (n > 0u && (beta_rad == 0 || alpha_rad == 0 || turns3 == 0)) return TSA_ERR_NULL;
+    for (i = 0u; i < n; ++i) CHECK_AT(i, tsa_manip_inverse3_turns(plan, beta_rad[i], alpha_rad[i], &turns3[3u * i]));
+    return TSA_OK;
+}
+
 tsa_status_t tsa_glue_reduced_deriv(const tsa_reduced_params_t *p, const float *x2, const float *volts, float *dx2,
                                     uint32_t n, uint32_t *bad_index)
 {

@@ -49,6 +49,9 @@ tsa_status_t tsa_glue_manip_inverse1(const tsa_manip_params_t *p, const float *b
                                      float *theta_rad, uint32_t n, uint32_t *bad_index);
 tsa_status_t tsa_glue_manip_inverse3(const tsa_manip_params_t *p, const float *beta_rad, const float *alpha_rad,
                                      const int8_t *direction3, float *theta3_rad, uint32_t n, uint32_t *bad_index);
+/* The prepared inverse at n points: turns3[3i..3i+2] (tsa_manip_inverse3_turns). */
+tsa_status_t tsa_glue_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, const float *beta_rad,
+                                           const float *alpha_rad, float *turns3, uint32_t n, uint32_t *bad_index);
 
 /* Derivatives at n states x2[2i..2i+1] with inputs volts[i] (and load_N[i]). */
 tsa_status_t tsa_glue_reduced_deriv(const tsa_reduced_params_t *p, const float *x2, const float *volts, float *dx2,
