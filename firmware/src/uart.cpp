@@ -39,11 +39,13 @@ uint8_t unsolicited_seq;       // SEQ of BOOT and telemetry frames
 }  // namespace
 
 // One interrupt per received byte (~20,000 a second while streaming at 1 kHz). Hand-written
-// for the same reason as the UDRE ISR below (93 cycles with entry and reti; the compiler's would
-// save 13 registers); the logic, line for line:
-//   status = UCSR0A; byte = UDR0; next = (head + 1) & (RING - 1); DOR0: rx_lost++;
-//   next == tail: rx_lost++ (ring full, byte dropped); else rx_buf[head] = byte, head = next,
-//   and wake the main loop once (next - tail) & (RING - 1) >= rx_wake_at.
+// (72 cycles with entry and reti; the compiler's would save 13 registers): it nests in the control
+// tick, so every cycle here stretches a tick that a frame arrives in. Four registers; the byte is
+// stored at head before the ring-full test (the slot at head is the one a full ring keeps free, so
+// a dropped byte overwrites nothing unread), and Z's post-increment gives head + 1. The logic:
+//   status = UCSR0A; byte = UDR0; DOR0: rx_lost++; rx_buf[head] = byte;
+//   next = (head + 1) & (RING - 1); next == tail: rx_lost++ (ring full, byte dropped); else
+//   head = next, and wake the main loop once (next - tail) & (RING - 1) >= rx_wake_at.
 static_assert(FW_RX_RING_BYTES == 512u, "the RX ISR's index mask is 0x1FF");
 ISR(USART0_RX_vect, ISR_NAKED)
 {
@@ -52,59 +54,55 @@ ISR(USART0_RX_vect, ISR_NAKED)
         "in r24, __SREG__\n\t"
         "push r24\n\t"
         "push r25\n\t"
-        "push r26\n\t"
-        "push r27\n\t"
         "push r30\n\t"
         "push r31\n\t"
         "lds r24, %[ucsra]\n\t"
         "lds r25, %[udr]\n\t"
-        "sbrs r24, %[dor]\n\t"
-        "rjmp 1f\n\t"
-        "lds r26, %[lost]\n\t"  // data overrun: rx_lost++
-        "lds r27, %[lost]+1\n\t"
-        "adiw r26, 1\n\t"
-        "sts %[lost]+1, r27\n\t"
-        "sts %[lost], r26\n"
+        "sbrc r24, %[dor]\n\t"
+        "rjmp 5f\n"
         "1:\n\t"
         "lds r30, %[head]\n\t"
         "lds r31, %[head]+1\n\t"
-        "movw r26, r30\n\t"
-        "adiw r26, 1\n\t"
-        "andi r27, 0x01\n\t"  // X = next
-        "lds r24, %[tail]\n\t"
-        "cp r26, r24\n\t"
-        "lds r24, %[tail]+1\n\t"
-        "cpc r27, r24\n\t"
-        "breq 3f\n\t"
         "subi r30, lo8(-(%[buf]))\n\t"
         "sbci r31, hi8(-(%[buf]))\n\t"
-        "st Z, r25\n\t"
-        "sts %[head]+1, r27\n\t"
-        "sts %[head], r26\n\t"
+        "st Z+, r25\n\t"
+        "subi r30, lo8(%[buf])\n\t"  // Z = head + 1
+        "sbci r31, hi8(%[buf])\n\t"
+        "andi r31, 0x01\n\t"  // Z = next
         "lds r24, %[tail]\n\t"
         "lds r25, %[tail]+1\n\t"
-        "sub r26, r24\n\t"
-        "sbc r27, r25\n\t"
-        "andi r27, 0x01\n\t"
+        "cp r30, r24\n\t"
+        "cpc r31, r25\n\t"
+        "breq 3f\n\t"
+        "sts %[head]+1, r31\n\t"
+        "sts %[head], r30\n\t"
+        "sub r30, r24\n\t"  // waiting = next - tail
+        "sbc r31, r25\n\t"
+        "andi r31, 0x01\n\t"
         "brne 2f\n\t"  // 256 or more waiting: above any (8-bit) threshold
         "lds r24, %[wake_at]\n\t"
-        "cp r26, r24\n\t"
+        "cp r30, r24\n\t"
         "brlo 4f\n"
         "2:\n\t"
         "ldi r24, 1\n\t"
         "sts fw_wake_flag, r24\n\t"
         "rjmp 4f\n"
+        "5:\n\t"  // data overrun: rx_lost++, then store the byte
+        "lds r30, %[lost]\n\t"
+        "lds r31, %[lost]+1\n\t"
+        "adiw r30, 1\n\t"
+        "sts %[lost]+1, r31\n\t"
+        "sts %[lost], r30\n\t"
+        "rjmp 1b\n"
         "3:\n\t"  // ring full: the byte is lost
-        "lds r26, %[lost]\n\t"
-        "lds r27, %[lost]+1\n\t"
-        "adiw r26, 1\n\t"
-        "sts %[lost]+1, r27\n\t"
-        "sts %[lost], r26\n"
+        "lds r30, %[lost]\n\t"
+        "lds r31, %[lost]+1\n\t"
+        "adiw r30, 1\n\t"
+        "sts %[lost]+1, r31\n\t"
+        "sts %[lost], r30\n"
         "4:\n\t"
         "pop r31\n\t"
         "pop r30\n\t"
-        "pop r27\n\t"
-        "pop r26\n\t"
         "pop r25\n\t"
         "pop r24\n\t"
         "out __SREG__, r24\n\t"

@@ -352,7 +352,7 @@ tsa_status_t tsa_manip_inverse3_prepare(const tsa_manip_params_t *p, const int8_
     plan->R_m = p->R_m;
     plan->L0_m = p->tsa.L0_m;
     plan->k_per_m = k * TWO_OVER_SQRT3_F;
-    plan->L0_k = p->tsa.L0_m * k;
+    plan->two_L0_k = 2.0f * p->tsa.L0_m * k;
     plan->turns_per_root = k;
     for (i = 0u; i < TSA_MANIP_N_TSA; ++i) plan->direction[i] = direction[i];
     plan->variable_radius = p->tsa.variable_radius;
@@ -372,8 +372,10 @@ tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, flo
     ob = ord_of(beta_rad);
     if (ob == INT32_MIN) ob = 0;
     if (ob < 0 || ob > ord_of(HALF_PI_F)) return isnan(beta_rad) ? TSA_ERR_NAN : TSA_ERR_DOMAIN;
-    if (!(alpha_rad >= -PI_6_F && alpha_rad <= ELEVEN_PI_6_F)) return isnan(alpha_rad) ? TSA_ERR_NAN : TSA_ERR_DOMAIN;
-    oa = ord_of(alpha_rad); /* alpha >= -pi/6 from here: negative alphas order below every positive */
+    oa = ord_of(alpha_rad); /* a negative float's bits: the sign bit and its magnitude's */
+    if (oa < 0 ? (oa & INT32_MAX) > ord_of(PI_6_F) : oa > ord_of(ELEVEN_PI_6_F)) {
+        return isnan(alpha_rad) ? TSA_ERR_NAN : TSA_ERR_DOMAIN;
+    }
     /* resultant_of with the plan's constants */
     cr = plan->slack_m + beta_rad * plan->R_m;
     if (ord_of(cr) < 0) {
@@ -416,8 +418,9 @@ tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, flo
         root = 0.0f;
         if (ord_of(s[i]) != 0) {
             ck = kc * s[i];
-            if (!(ord_of(ck) < ord_of(plan->L0_k))) return TSA_ERR_UNREACHABLE;
-            root = ck * ((plan->L0_k - ck) + plan->L0_k);
+            /* C < L0: ck < L0 k, whose bits are 2 L0 k's with the exponent one less */
+            if (!(ord_of(ck) < ord_of(plan->two_L0_k) - (INT32_C(1) << 23))) return TSA_ERR_UNREACHABLE;
+            root = ck * (plan->two_L0_k - ck);
             if (plan->variable_radius) {
                 float len = plan->L0_m - ck / plan->turns_per_root;
                 if (!(len > FOLD_L_RATIO_F * plan->L0_m)) return TSA_ERR_UNREACHABLE;

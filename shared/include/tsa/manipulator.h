@@ -84,7 +84,7 @@ typedef struct {
     float R_m;
     float L0_m;
     float k_per_m;        /* k 2 / sqrt 3: k (turns per root, below) times (2.37)-(2.39)'s 1 / cos(pi/6) */
-    float L0_k;           /* L0 k */
+    float two_L0_k;       /* 2 L0 k */
     float turns_per_root; /* k = 1 / (2 pi r0), or 1 / (2 pi r0 sqrt(L0)) with the variable radius */
     int8_t direction[3];
     uint8_t variable_radius;
