@@ -1,6 +1,7 @@
 #include "bend_space.h"
 
 #include <math.h>
+#include <string.h>
 #include <util/atomic.h>
 
 #include "control_internal.h"
@@ -12,6 +13,14 @@ namespace {
 const float SAFE_BEND_RAD = (float)(M_PI / 3.0);
 const float TWO_PI = (float)(2.0 * M_PI);
 const float ALPHA_MIN = (float)(-M_PI / 6.0);  // the inverse's domain: [-pi/6, 11 pi/6)
+const int32_t EXPONENT_BITS = 0x7F800000L;
+
+inline int32_t bits_of(float v)
+{
+    int32_t b;
+    memcpy(&b, &v, sizeof(b));
+    return b;
+}
 
 // The prepared inverse of the string the plan was made for (channel 0's L0, r0 and radius model,
 // the three twist directions); remade when a row finds them changed.
@@ -76,18 +85,22 @@ tsa_status_t mask_of(uint8_t mask, const tsa_params_channel_t ch[TSA_NUM_CHANNEL
 tsa_status_t to_turns(const tsa_params_channel_t ch[TSA_NUM_CHANNELS], float beta_rad, float alpha_rad,
                       float turns[3], bool *clamped)
 {
-    if (!isfinite(beta_rad) || !isfinite(alpha_rad)) {
-        return TSA_ERR_NAN;
+    // Float bits (memcpy): the range tests of a row are integer compares (a float compare is a
+    // library call on the AVR); a non-negative float's bits order as the float does.
+    int32_t ob = bits_of(beta_rad), oa = bits_of(alpha_rad);
+    if ((ob & EXPONENT_BITS) == EXPONENT_BITS || (oa & EXPONENT_BITS) == EXPONENT_BITS) {
+        return TSA_ERR_NAN;  // NaN or infinity
     }
     *clamped = false;
-    if (beta_rad > SAFE_BEND_RAD) {
+    if (ob < 0) {
+        *clamped = ob != INT32_MIN;  // -0 is 0
+        beta_rad = 0.0f;
+    } else if (ob > bits_of(SAFE_BEND_RAD)) {
         beta_rad = SAFE_BEND_RAD;
         *clamped = true;
-    } else if (beta_rad < 0.0f) {
-        beta_rad = 0.0f;
-        *clamped = true;
     }
-    if (!(alpha_rad >= ALPHA_MIN && alpha_rad < ALPHA_MIN + TWO_PI)) {
+    bool in_range = oa < 0 ? (oa & INT32_MAX) <= bits_of(-ALPHA_MIN) : oa < bits_of(ALPHA_MIN + TWO_PI);
+    if (!in_range) {
         alpha_rad -= TWO_PI * floorf((alpha_rad - ALPHA_MIN) / TWO_PI);
         if (alpha_rad < ALPHA_MIN || alpha_rad >= ALPHA_MIN + TWO_PI) {
             alpha_rad = ALPHA_MIN;  // rounding at the wrap

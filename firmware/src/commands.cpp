@@ -406,10 +406,10 @@ void cmd_stream_setpoints(const Payload &in)
     float bend_rows[TSA_STREAM_MAX_TICKS][TSA_NUM_CHANNELS];  // the rows with the arm's columns in turns
     const float(*values)[TSA_NUM_CHANNELS] = m.value;
     if (bst == TSA_OK && bend_mask) {
-        memcpy(bend_rows, m.value, sizeof(bend_rows));
         for (uint8_t r = 0; r < m.rows && bst == TSA_OK; ++r) {
             bool row_clamped = false;
             bst = bend::to_turns(params_channel, m.value[r][0], m.value[r][1], bend_rows[r], &row_clamped);
+            bend_rows[r][3] = m.value[r][3];  // the channel beside the arm, as sent
             clamped = clamped || row_clamped;
         }
         bad = 0;

@@ -297,21 +297,29 @@ tsa_status_t tsa_manip_inverse3(const tsa_manip_params_t *p, float beta_rad, flo
 #define FAST_HALF_PI_LO -4.371138829e-08f
 #define FAST_SEVEN_PI_6_LO 1.721604548e-08f
 #define FAST_ELEVEN_PI_6_LO 1.973527759e-07f
-#define FAST_PI_HI 3.141592741e+00f
-#define FAST_PI_LO -8.742277657e-08f
+#define FIVE_PI_6_F 2.61799387799149436539f
+#define THREE_PI_2_F 4.71238898038468985769f
 #define TWO_OVER_SQRT3_F 1.15470053837925152902f
 #define FOLD_L_RATIO_F 0.57735026918962576f     /* tsa_kin.c: the variable radius folds at L = L0 / sqrt 3 */
 
-/* sin x for 0 <= x <= pi/2: x P(x^2), P of degree 3 fitted for the least largest relative error
- * (1.2e-6; 1.4e-6 with float rounding). */
-static float sin_quadrant(float x)
+/* A region's two shares for its smaller offset x (0 <= x <= pi/3) from a TSA direction: sin x and
+ * sin(2 pi/3 - x) = (sqrt 3 / 2) cos x + sin x / 2 (no cancellation for x <= pi/3). The
+ * polynomials are fitted on [0, pi/3] for the least largest error: sin x = x P(x^2) relative 3.4e-8,
+ * (sqrt 3 / 2) cos x = Q(x^2) absolute 2.4e-7 (1.5e-7 and 4.1e-7 relative with float rounding). */
+static void shares_of(float x, float *small, float *large)
 {
     float x2 = x * x;
-    float p = -1.8524407642e-04f;
-    p = p * x2 + 8.3132609725e-03f;
-    p = p * x2 - 1.6665683687e-01f;
-    p = p * x2 + 9.9999922514e-01f;
-    return p * x;
+    float p = -1.9238477398e-04f;
+    float q = -1.1565227760e-03f;
+    p = p * x2 + 8.3291549236e-03f;
+    q = q * x2 + 3.6052867770e-02f;
+    p = p * x2 - 1.6666573286e-01f;
+    q = q * x2 - 4.3300580978e-01f;
+    p = p * x2 + 9.9999994040e-01f;
+    q = q * x2 + 8.6602514982e-01f;
+    p = p * x;
+    *small = p;
+    *large = q + 0.5f * p;
 }
 
 /* The bits of a float as an int32: for floats >= +0 (and any float against a positive one) they
@@ -325,13 +333,6 @@ static int32_t ord_of(float v)
     } u;
     u.f = v;
     return u.i;
-}
-
-/* sin d for 0 <= d <= 2 pi / 3 (a region's offset). */
-static float sin_offset(float d)
-{
-    if (ord_of(d) > ord_of(HALF_PI_F)) d = (FAST_PI_HI - d) + FAST_PI_LO;
-    return sin_quadrant(d);
 }
 
 tsa_status_t tsa_manip_inverse3_prepare(const tsa_manip_params_t *p, const int8_t direction[3],
@@ -384,7 +385,10 @@ tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, flo
     }
     if (!(ord_of(cr) < ord_of(plan->L0_m))) return TSA_ERR_DOMAIN;
     /* The region [a, b) and its TSAs (index 0: TSA 1 at pi/2, 1: TSA 2 at 7pi/6, 2: TSA 3 at -pi/6);
-     * the boundary directions themselves: a single TSA (2.39). s = 1 / (2 / sqrt 3) there. */
+     * the boundary directions themselves: a single TSA (2.39). C = K s: s = sqrt 3 / 2 there. Inside,
+     * C_a = K sin(b - alpha), C_b = K sin(alpha - a); the smaller offset is taken from the nearer
+     * direction (alpha below or above the region's middle), with its two-part constant. The int
+     * compares against positive constants also order negative alphas (their bits are negative). */
     if (oa == ord_of(HALF_PI_F)) {
         s[0] = SQRT3_2_F;
     } else if (oa == ord_of(SEVEN_PI_6_F)) {
@@ -392,24 +396,28 @@ tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, flo
     } else if (oa == ord_of(-PI_6_F) || oa == ord_of(ELEVEN_PI_6_F)) {
         s[2] = SQRT3_2_F;
     } else {
-        float from_a, to_b;
-        uint8_t start, end;
+        float x;
+        uint8_t closer, other; /* the TSA the direction is nearer to (the larger share), the other */
         if (oa < ord_of(HALF_PI_F)) { /* (2.37): TSAs 3 and 1 */
-            start = 2u; end = 0u;
-            from_a = (alpha_rad + PI_6_F) + FAST_PI_6_LO;
-            to_b = (HALF_PI_F - alpha_rad) + FAST_HALF_PI_LO;
+            if (oa < ord_of(PI_6_F)) {
+                x = (alpha_rad + PI_6_F) + FAST_PI_6_LO; closer = 2u; other = 0u;
+            } else {
+                x = (HALF_PI_F - alpha_rad) + FAST_HALF_PI_LO; closer = 0u; other = 2u;
+            }
         } else if (oa < ord_of(SEVEN_PI_6_F)) { /* (2.38): TSAs 1 and 2 */
-            start = 0u; end = 1u;
-            from_a = (alpha_rad - HALF_PI_F) - FAST_HALF_PI_LO;
-            to_b = (SEVEN_PI_6_F - alpha_rad) + FAST_SEVEN_PI_6_LO;
+            if (oa < ord_of(FIVE_PI_6_F)) {
+                x = (alpha_rad - HALF_PI_F) - FAST_HALF_PI_LO; closer = 0u; other = 1u;
+            } else {
+                x = (SEVEN_PI_6_F - alpha_rad) + FAST_SEVEN_PI_6_LO; closer = 1u; other = 0u;
+            }
         } else { /* (2.39): TSAs 2 and 3 */
-            start = 1u; end = 2u;
-            from_a = (alpha_rad - SEVEN_PI_6_F) - FAST_SEVEN_PI_6_LO;
-            to_b = (ELEVEN_PI_6_F - alpha_rad) + FAST_ELEVEN_PI_6_LO;
+            if (oa < ord_of(THREE_PI_2_F)) {
+                x = (alpha_rad - SEVEN_PI_6_F) - FAST_SEVEN_PI_6_LO; closer = 1u; other = 2u;
+            } else {
+                x = (ELEVEN_PI_6_F - alpha_rad) + FAST_ELEVEN_PI_6_LO; closer = 2u; other = 1u;
+            }
         }
-        /* the TSA at a takes the share of the way still to go to b, the TSA at b the way from a */
-        s[start] = sin_offset(ord_of(to_b) > 0 ? to_b : 0.0f);
-        s[end] = sin_offset(ord_of(from_a) > 0 ? from_a : 0.0f);
+        shares_of(ord_of(x) > 0 ? x : 0.0f, &s[other], &s[closer]);
     }
     /* (2.40) in turns: k sqrt(C (2 L0 - C)), or k sqrt(C (2 L0 - C) (L0 - C)) with the variable
      * radius (k from the plan), C = K s and kc = k K, so that ck = k C. */
