@@ -369,13 +369,14 @@ tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, flo
     int32_t ob, oa;
     uint8_t i;
     if (plan == 0 || turns == 0) return TSA_ERR_NULL;
-    /* tsa_manip_check_bend / _check_direction (-0 is 0; a NaN fails the range, then is told apart) */
+    /* tsa_manip_check_bend / _check_direction (-0 is 0; NaN and infinity fail the range, then are
+     * told apart: TSA_ERR_NAN) */
     ob = ord_of(beta_rad);
     if (ob == INT32_MIN) ob = 0;
-    if (ob < 0 || ob > ord_of(HALF_PI_F)) return isnan(beta_rad) ? TSA_ERR_NAN : TSA_ERR_DOMAIN;
+    if (ob < 0 || ob > ord_of(HALF_PI_F)) return isfinite(beta_rad) ? TSA_ERR_DOMAIN : TSA_ERR_NAN;
     oa = ord_of(alpha_rad); /* a negative float's bits: the sign bit and its magnitude's */
     if (oa < 0 ? (oa & INT32_MAX) > ord_of(PI_6_F) : oa > ord_of(ELEVEN_PI_6_F)) {
-        return isnan(alpha_rad) ? TSA_ERR_NAN : TSA_ERR_DOMAIN;
+        return isfinite(alpha_rad) ? TSA_ERR_DOMAIN : TSA_ERR_NAN;
     }
     /* resultant_of with the plan's constants */
     cr = plan->slack_m + beta_rad * plan->R_m;

@@ -222,6 +222,36 @@ def inverse3_contraction(beta, alpha, robot):
     return np.array([c1, c2, c3])
 
 
+def inverse3_turns(beta, alpha, robot, direction=(1, 1, 1), boundaries=None):
+    """(2.36)-(2.40) in turns over arrays: the regions of inverse3_contraction (float64), then
+    theta_from_contraction. ``boundaries``: the four TSA directions (-pi/6, pi/2, 7pi/6, 11pi/6) as
+    the caller's inputs spell them (the float32 constants of the C library: an input equal to one
+    is that single-TSA direction)."""
+    beta = np.asarray(beta, dtype=float)
+    alpha = np.asarray(alpha, dtype=float)
+    lo, b1, b2, hi = boundaries if boundaries is not None else (-math.pi / 6, math.pi / 2, 7 * math.pi / 6,
+                                                                11 * math.pi / 6)
+    c_res = robot.L0_m - (robot.X0_m + robot.delta_m - beta * robot.R_m)
+    p6 = math.pi / 6
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    r1 = (alpha > lo) & (alpha < b1)
+    r2 = (alpha > b1) & (alpha < b2)
+    r3 = (alpha > b2) & (alpha < hi)
+    c = np.zeros(beta.shape + (3,))
+    c3 = c_res * ca / math.cos(p6)
+    c2_r2 = -c_res * ca / math.cos(p6)
+    c2_r3 = -(c_res / 2) * (sa / math.sin(p6) + ca / math.cos(p6))
+    c[..., 0] = np.where(r1, c3 * math.sin(p6) + c_res * sa, np.where(r2, c2_r2 * math.sin(p6) + c_res * sa, 0.0))
+    c[..., 1] = np.where(r2, c2_r2, np.where(r3, c2_r3, 0.0))
+    c[..., 2] = np.where(r1, c3, np.where(r3, c3 + c2_r3, 0.0))
+    c[..., 0] = np.where(alpha == b1, c_res, c[..., 0])
+    c[..., 1] = np.where(alpha == b2, c_res, c[..., 1])
+    c[..., 2] = np.where((alpha == lo) | (alpha == hi), c_res, c[..., 2])
+    c = np.maximum(c, 0.0)
+    theta = theta_from_contraction(c, robot.L0_m, robot.r0_m, robot.variable_radius, np.asarray(direction))
+    return theta / (2 * math.pi)
+
+
 # ---- dynamics -----------------------------------------------------------------------------------
 
 
