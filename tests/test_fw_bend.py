@@ -130,3 +130,37 @@ def test_bend_trajectory_file_streams_through_the_device_inverse(tmp_path) -> No
     dist = np.abs(moving[:, None, :] - want[None, :, :]).max(axis=2)  # (ticks, rows)
     assert np.all(dist.min(axis=1) <= COUNT_TURNS / 2 + 1e-4)
     assert set(dist.argmin(axis=1).tolist()) == set(range(len(rows_deg)))  # every row played
+
+
+def test_bend_stream_at_1khz_plays_the_device_inverse_of_each_row() -> None:
+    """A 1 ms tick, a new (beta_d, alpha_d) row every tick across three direction regions, telemetry
+    every 10th tick: each telemetry tick's setpoints of channels 1-3 are the host inverse of one
+    streamed row (within docs/manipulator.md's bound for the device's inverse and half an encoder
+    count), in row order. (The stream's underruns at 1 kHz are bench/firmware.py's figure.)"""
+    require_sim()
+    from tsactl.device.board import Board
+    from tsactl.runs.trajectory import Trajectory
+
+    t = np.arange(0.0, 0.4, 0.001)
+    beta = 0.3 + 0.6 * t / t[-1]
+    alpha = -0.4 + 4.4 * t / t[-1]  # through the TSA directions pi/2 and 7pi/6
+    with SimulatedBoard(elf=FW_ELF, channel_plants=ARM_PLANTS) as sim:
+        with Board.connect(sim.url, reply_timeout_s=5.0) as board:
+            board.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 10, "tick_period_us": 1000})
+            board.set_bend_space()
+            board.set_telemetry(10)  # the bench's load (bench/firmware.py): every tick's would hold the link back
+            res = board.stream(Trajectory(t, np.column_stack([beta, alpha, np.zeros_like(t)]), (1, 2, 3), "bend_rad",
+                                          "hold"))
+            tlm = board.telemetry()
+    # every row 1e-3 rad or more from a TSA direction: there the device's inverse is within 5e-5 turns
+    # of tsa_manip_inverse3 (tests/test_manip_inverse_device.py)
+    assert np.min(np.abs(alpha[:, None] - np.array([math.pi / 2, 7 * math.pi / 6])[None, :])) >= 1e-3
+    want = models.three_tsa_inverse(beta, alpha)
+    sp = np.asarray(tlm["setpoint_rev"])[:, :3]
+    moving = sp[np.any(sp != 0.0, axis=1)]
+    assert moving.shape[0] >= 35  # the telemetry ticks of the stream
+    dist = np.abs(moving[:, None, :] - want[None, :, :]).max(axis=2)  # (ticks, rows)
+    row = dist.argmin(axis=1)
+    assert np.all(dist.min(axis=1) <= COUNT_TURNS / 2 + 1e-4)
+    assert np.all(np.diff(row) >= 0)  # played in order
+    assert len(set(row.tolist())) >= 35  # a new row at each of them
