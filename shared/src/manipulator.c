@@ -302,24 +302,25 @@ tsa_status_t tsa_manip_inverse3(const tsa_manip_params_t *p, float beta_rad, flo
 #define TWO_OVER_SQRT3_F 1.15470053837925152902f
 #define FOLD_L_RATIO_F 0.57735026918962576f     /* tsa_kin.c: the variable radius folds at L = L0 / sqrt 3 */
 
-/* A region's two shares for its smaller offset x (0 <= x <= pi/3) from a TSA direction: sin x and
- * sin(2 pi/3 - x) = (sqrt 3 / 2) cos x + sin x / 2 (no cancellation for x <= pi/3). The
- * polynomials are fitted on [0, pi/3] for the least largest error: sin x = x P(x^2) relative 3.4e-8,
- * (sqrt 3 / 2) cos x = Q(x^2) absolute 2.4e-7 (1.5e-7 and 4.1e-7 relative with float rounding). */
-static void shares_of(float x, float *small, float *large)
+/* A region's two shares for its smaller offset x (0 <= x <= pi/3) from a TSA direction: sin x / 2
+ * (*half_small) and sin(2 pi/3 - x) = (sqrt 3 / 2) cos x + sin x / 2 (*large; no cancellation for
+ * x <= pi/3). The polynomials are fitted on [0, pi/3] for the least largest error: sin x = x P(x^2)
+ * relative 3.4e-8, (sqrt 3 / 2) cos x = Q(x^2) absolute 2.4e-7 (1.5e-7 and 4.1e-7 relative with
+ * float rounding); P's coefficients are halved here. */
+static void shares_of(float x, float *half_small, float *large)
 {
     float x2 = x * x;
-    float p = -1.9238477398e-04f;
+    float p = -9.6192386991e-05f;
     float q = -1.1565227760e-03f;
-    p = p * x2 + 8.3291549236e-03f;
+    p = p * x2 + 4.1645774618e-03f;
     q = q * x2 + 3.6052867770e-02f;
-    p = p * x2 - 1.6666573286e-01f;
+    p = p * x2 - 8.3332866430e-02f;
     q = q * x2 - 4.3300580978e-01f;
-    p = p * x2 + 9.9999994040e-01f;
+    p = p * x2 + 4.9999997020e-01f;
     q = q * x2 + 8.6602514982e-01f;
     p = p * x;
-    *small = p;
-    *large = q + 0.5f * p;
+    *half_small = p;
+    *large = q + p;
 }
 
 /* The bits of a float as an int32: for floats >= +0 (and any float against a positive one) they
@@ -335,10 +336,25 @@ static int32_t ord_of(float v)
     return u.i;
 }
 
+/* 2 v for a normal v >= 0 (the exponent one up), 0 for 0: a float multiply saved. */
+static float twice(float v)
+{
+    union {
+        float f;
+        int32_t i;
+    } u;
+    u.f = v;
+    if (u.i >= (INT32_C(1) << 23)) {
+        u.i += INT32_C(1) << 23;
+        return u.f;
+    }
+    return v + v;
+}
+
 tsa_status_t tsa_manip_inverse3_prepare(const tsa_manip_params_t *p, const int8_t direction[3],
                                         tsa_manip_inverse3_plan_t *plan)
 {
-    float k;
+    float k, kc;
     uint8_t i;
     tsa_status_t st;
     if (direction == 0 || plan == 0) return TSA_ERR_NULL;
@@ -349,10 +365,11 @@ tsa_status_t tsa_manip_inverse3_prepare(const tsa_manip_params_t *p, const int8_
     }
     k = 1.0f / (TWO_PI_F * p->tsa.r0_m);
     if (p->tsa.variable_radius) k /= sqrtf(p->tsa.L0_m);
-    plan->slack_m = slack_of(p);
-    plan->R_m = p->R_m;
+    kc = k * TWO_OVER_SQRT3_F;
+    plan->slack_k = slack_of(p) * kc;
+    plan->R_k = p->R_m * kc;
     plan->L0_m = p->tsa.L0_m;
-    plan->k_per_m = k * TWO_OVER_SQRT3_F;
+    plan->L0_kc = p->tsa.L0_m * kc;
     plan->two_L0_k = 2.0f * p->tsa.L0_m * k;
     plan->turns_per_root = k;
     for (i = 0u; i < TSA_MANIP_N_TSA; ++i) plan->direction[i] = direction[i];
@@ -365,7 +382,7 @@ tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, flo
 {
     float s[TSA_MANIP_N_TSA] = {0.0f, 0.0f, 0.0f}; /* contraction / K: at most two non-zero */
     float out[TSA_MANIP_N_TSA];
-    float cr, kc, ck, root;
+    float kc, ck, root;
     int32_t ob, oa;
     uint8_t i;
     if (plan == 0 || turns == 0) return TSA_ERR_NULL;
@@ -378,13 +395,13 @@ tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, flo
     if (oa < 0 ? (oa & INT32_MAX) > ord_of(PI_6_F) : oa > ord_of(ELEVEN_PI_6_F)) {
         return isfinite(alpha_rad) ? TSA_ERR_DOMAIN : TSA_ERR_NAN;
     }
-    /* resultant_of with the plan's constants */
-    cr = plan->slack_m + beta_rad * plan->R_m;
-    if (ord_of(cr) < 0) {
-        if (cr < -4.0f * TSA_FLOAT_EPS * plan->L0_m) return TSA_ERR_UNREACHABLE;
-        cr = 0.0f;
+    /* resultant_of in units of the plan: kc = k K = k (2 / sqrt 3) C_res */
+    kc = plan->slack_k + beta_rad * plan->R_k;
+    if (ord_of(kc) < 0) {
+        if (kc < -4.0f * TSA_FLOAT_EPS * plan->L0_kc) return TSA_ERR_UNREACHABLE;
+        kc = 0.0f;
     }
-    if (!(ord_of(cr) < ord_of(plan->L0_m))) return TSA_ERR_DOMAIN;
+    if (!(ord_of(kc) < ord_of(plan->L0_kc))) return TSA_ERR_DOMAIN;
     /* The region [a, b) and its TSAs (index 0: TSA 1 at pi/2, 1: TSA 2 at 7pi/6, 2: TSA 3 at -pi/6);
      * the boundary directions themselves: a single TSA (2.39). C = K s: s = sqrt 3 / 2 there. Inside,
      * C_a = K sin(b - alpha), C_b = K sin(alpha - a); the smaller offset is taken from the nearer
@@ -419,10 +436,10 @@ tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, flo
             }
         }
         shares_of(ord_of(x) > 0 ? x : 0.0f, &s[other], &s[closer]);
+        s[other] = twice(s[other]);
     }
     /* (2.40) in turns: k sqrt(C (2 L0 - C)), or k sqrt(C (2 L0 - C) (L0 - C)) with the variable
-     * radius (k from the plan), C = K s and kc = k K, so that ck = k C. */
-    kc = cr * plan->k_per_m;
+     * radius (k from the plan), C = K s, so that ck = kc s = k C. */
     for (i = 0u; i < TSA_MANIP_N_TSA; ++i) {
         root = 0.0f;
         if (ord_of(s[i]) != 0) {

@@ -80,10 +80,11 @@ tsa_status_t tsa_manip_inverse3(const tsa_manip_params_t *p, float beta_rad, flo
  * tsa_manip_inverse3; the result in turns. Agreement with tsa_manip_inverse3 (docs/manipulator.md):
  * |turns - theta / (2 pi)| <= TSA_MANIP_FAST_TURNS_ABS + TSA_MANIP_FAST_TURNS_REL |turns|. */
 typedef struct {
-    float slack_m;        /* L0 - X0 - delta: the resultant contraction at beta = 0 */
-    float R_m;
+    float slack_k;        /* (L0 - X0 - delta) k 2 / sqrt 3: the resultant contraction at beta = 0 in units of
+                           * k / cos(pi/6) (k below; 1 / cos(pi/6) is (2.37)-(2.39)'s) */
+    float R_k;            /* R k 2 / sqrt 3 */
     float L0_m;
-    float k_per_m;        /* k 2 / sqrt 3: k (turns per root, below) times (2.37)-(2.39)'s 1 / cos(pi/6) */
+    float L0_kc;          /* L0 k 2 / sqrt 3 */
     float two_L0_k;       /* 2 L0 k */
     float turns_per_root; /* k = 1 / (2 pi r0), or 1 / (2 pi r0 sqrt(L0)) with the variable radius */
     int8_t direction[3];
