@@ -3,7 +3,9 @@
  *
  * With $TSA_PCPROF_OUT set, a cycle timer fires every $TSA_PCPROF_PERIOD cycles (default 1009,
  * prime: no aliasing with a 16,000-cycle tick) and appends one record to that file:
- *   uint64 cycle, uint32 pc (word address), uint32 flags (bit 0: CPU asleep),
+ *   uint64 cycle, uint32 pc (word address), uint32 flags (bit 0: CPU asleep, bit 1: interrupts
+ *   disabled, bit 2: the data byte at $TSA_PCPROF_WATCH is non-zero, e.g. the firmware's in_tick:
+ *   runs of such samples time the ticks, nested interrupts included),
  *   uint32 ret[PCPROF_RETS] (word addresses, 0 = none)
  * ret[] are the innermost return addresses found on the stack (from SP + 1 up): 3-byte big-endian
  * words (what CALL/RCALL/ICALL push on a 22-bit-PC core) that point right after a call
@@ -28,6 +30,7 @@ typedef struct {
 
 static FILE *prof_out;
 static avr_cycle_count_t prof_period = 1009;
+static uint32_t prof_watch; /* TSA_PCPROF_WATCH: a data address whose non-zero byte sets flag 4 */
 static unsigned prof_unflushed;
 
 void __real_avr_init(avr_t *avr);
@@ -62,6 +65,8 @@ static avr_cycle_count_t sample(avr_t *avr, avr_cycle_count_t when, void *param)
     r.cycle = (uint64_t)when;
     r.pc = (uint32_t)(avr->pc / 2u);
     r.flags = avr->state == cpu_Sleeping ? 1u : 0u;
+    if (!avr->sreg[S_I]) r.flags |= 2u;
+    if (prof_watch != 0u && prof_watch <= avr->ramend && avr->data[prof_watch] != 0u) r.flags |= 4u;
     uint16_t sp = (uint16_t)(avr->data[R_SPL] | (avr->data[R_SPH] << 8));
     unsigned n = 0;
     for (uint32_t a = (uint32_t)sp + 1u; a + 2u <= avr->ramend && n < PCPROF_RETS; ++a) {
@@ -90,6 +95,8 @@ void __wrap_avr_init(avr_t *avr)
 {
     __real_avr_init(avr);
     const char *path = getenv("TSA_PCPROF_OUT");
+    const char *watch = getenv("TSA_PCPROF_WATCH");
+    if (watch != NULL) prof_watch = (uint32_t)strtoul(watch, NULL, 0);
     const char *period = getenv("TSA_PCPROF_PERIOD");
     if (period != NULL && atol(period) > 0) {
         prof_period = (avr_cycle_count_t)atol(period);
