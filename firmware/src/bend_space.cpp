@@ -30,7 +30,8 @@ bool plan_ready;
 
 bool plan_matches(const tsa_params_channel_t ch[TSA_NUM_CHANNELS])
 {
-    return plan_ready && plan.L0_m == ch[0].tsa_L0_m && plan_r0_m == ch[0].tsa_r0_m &&
+    // the same bits (integer compares): a row costs no float compare for it
+    return plan_ready && bits_of(plan.L0_m) == bits_of(ch[0].tsa_L0_m) && bits_of(plan_r0_m) == bits_of(ch[0].tsa_r0_m) &&
            plan.variable_radius == ch[0].tsa_variable_radius && plan.direction[0] == ch[0].tsa_direction &&
            plan.direction[1] == ch[1].tsa_direction && plan.direction[2] == ch[2].tsa_direction;
 }
