@@ -3,7 +3,7 @@
 // in channel 1's (channel 2's column is not read); the device turns it into the three motors'
 // turns with the shared prepared inverse (tsa_manip_inverse3_turns: (2.36)-(2.40) with polynomial
 // sines, equal to tsa_manip_inverse3 within docs/manipulator.md's bound), in the main loop when the
-// command arrives (~4,000 cycles a row; the plan is made once per string parameters), so the tick
+// command arrives (~5,000 cycles a row; the plan is made once per string parameters), so the tick
 // plays plain turns rows and costs what a turns stream costs. beta_d outside [0, pi/3] (the safe range) is clamped and flagged
 // (TSA_FAULT_SP_CLAMPED on channels 0-2); the turns are then clamped to each channel's soft
 // limits as any turns setpoint. alpha_d is taken modulo 2 pi.

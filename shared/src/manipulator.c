@@ -298,29 +298,35 @@ tsa_status_t tsa_manip_inverse3(const tsa_manip_params_t *p, float beta_rad, flo
 #define FAST_SEVEN_PI_6_LO 1.721604548e-08f
 #define FAST_ELEVEN_PI_6_LO 1.973527759e-07f
 #define FIVE_PI_6_F 2.61799387799149436539f
+#define FIVE_PI_6_LO 4.635697337e-08f
 #define THREE_PI_2_F 4.71238898038468985769f
+#define THREE_PI_2_LO -1.192488064e-08f
+#define PI_3_F 1.04719755119659774615f
+#define TWO_PI_3_F 2.09439510239319549231f
+#define FOUR_PI_3_F 4.18879020478639098462f
+#define FIVE_PI_3_F 5.23598775598298873077f
 #define TWO_OVER_SQRT3_F 1.15470053837925152902f
 #define FOLD_L_RATIO_F 0.57735026918962576f     /* tsa_kin.c: the variable radius folds at L = L0 / sqrt 3 */
 
-/* A region's two shares for its smaller offset x (0 <= x <= pi/3) from a TSA direction: sin x / 2
- * (*half_small) and sin(2 pi/3 - x) = (sqrt 3 / 2) cos x + sin x / 2 (*large; no cancellation for
- * x <= pi/3). The polynomials are fitted on [0, pi/3] for the least largest error: sin x = x P(x^2)
- * relative 3.4e-8, (sqrt 3 / 2) cos x = Q(x^2) absolute 2.4e-7 (1.5e-7 and 4.1e-7 relative with
- * float rounding); P's coefficients are halved here. */
-static void shares_of(float x, float *half_small, float *large)
+/* sin t / 2 (*half_sin) and (sqrt 3 / 2) cos t (*cos_part) for 0 <= t <= pi/6: the polynomials are
+ * fitted on [0, pi/6] for the least largest error (sin t = t P(t^2): 1.3e-7 relative; cos t =
+ * Q(t^2): 1.1e-9 absolute; 2.3e-7 and 1.2e-7 relative with float rounding). A region's two shares
+ * (sin of each TSA's offset from the other's direction, the offsets adding up to 2 pi / 3) are
+ *   within pi/6 of a TSA direction, t that offset: sin(2 pi/3 - t) = c + h and sin t = 2 h;
+ *   within pi/6 of the region's middle, t the offset from it: sin(pi/3 + t) = c + h and
+ *   sin(pi/3 - t) = c - h
+ * (h = sin t / 2, c = (sqrt 3 / 2) cos t; no cancellation: c >= 3/4 > h). */
+static void halves_of(float t, float *half_sin, float *cos_part)
 {
-    float x2 = x * x;
-    float p = -9.6192386991e-05f;
-    float q = -1.1565227760e-03f;
-    p = p * x2 + 4.1645774618e-03f;
-    q = q * x2 + 3.6052867770e-02f;
-    p = p * x2 - 8.3332866430e-02f;
-    q = q * x2 - 4.3300580978e-01f;
-    p = p * x2 + 4.9999997020e-01f;
-    q = q * x2 + 8.6602514982e-01f;
-    p = p * x;
-    *half_small = p;
-    *large = q + p;
+    float t2 = t * t;
+    float p = 4.1259033605e-03f;
+    float q = -1.1910877656e-03f;
+    p = p * t2 - 8.3329126239e-02f;
+    q = q * t2 + 3.6082386971e-02f;
+    p = p * t2 + 4.9999994040e-01f;
+    q = q * t2 - 4.3301260471e-01f;
+    *half_sin = p * t;
+    *cos_part = q * t2 + 8.6602538824e-01f;
 }
 
 /* The bits of a float as an int32: for floats >= +0 (and any float against a positive one) they
@@ -414,29 +420,46 @@ tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, flo
     } else if (oa == ord_of(-PI_6_F) || oa == ord_of(ELEVEN_PI_6_F)) {
         s[2] = SQRT3_2_F;
     } else {
-        float x;
+        float t, h, cp;
         uint8_t closer, other; /* the TSA the direction is nearer to (the larger share), the other */
+        uint8_t by_direction;  /* t measured from closer's direction (else from the region's middle) */
         if (oa < ord_of(HALF_PI_F)) { /* (2.37): TSAs 3 and 1 */
             if (oa < ord_of(PI_6_F)) {
-                x = (alpha_rad + PI_6_F) + FAST_PI_6_LO; closer = 2u; other = 0u;
+                closer = 2u; other = 0u;
+                by_direction = oa < 0; /* alpha < 0 */
+                t = by_direction ? (alpha_rad + PI_6_F) + FAST_PI_6_LO : (PI_6_F - alpha_rad) + FAST_PI_6_LO;
             } else {
-                x = (HALF_PI_F - alpha_rad) + FAST_HALF_PI_LO; closer = 0u; other = 2u;
+                closer = 0u; other = 2u;
+                by_direction = oa >= ord_of(PI_3_F);
+                t = by_direction ? (HALF_PI_F - alpha_rad) + FAST_HALF_PI_LO : (alpha_rad - PI_6_F) - FAST_PI_6_LO;
             }
         } else if (oa < ord_of(SEVEN_PI_6_F)) { /* (2.38): TSAs 1 and 2 */
             if (oa < ord_of(FIVE_PI_6_F)) {
-                x = (alpha_rad - HALF_PI_F) - FAST_HALF_PI_LO; closer = 0u; other = 1u;
+                closer = 0u; other = 1u;
+                by_direction = oa < ord_of(TWO_PI_3_F);
+                t = by_direction ? (alpha_rad - HALF_PI_F) - FAST_HALF_PI_LO : (FIVE_PI_6_F - alpha_rad) + FIVE_PI_6_LO;
             } else {
-                x = (SEVEN_PI_6_F - alpha_rad) + FAST_SEVEN_PI_6_LO; closer = 1u; other = 0u;
+                closer = 1u; other = 0u;
+                by_direction = oa >= ord_of(PI_F);
+                t = by_direction ? (SEVEN_PI_6_F - alpha_rad) + FAST_SEVEN_PI_6_LO
+                                 : (alpha_rad - FIVE_PI_6_F) - FIVE_PI_6_LO;
             }
         } else { /* (2.39): TSAs 2 and 3 */
             if (oa < ord_of(THREE_PI_2_F)) {
-                x = (alpha_rad - SEVEN_PI_6_F) - FAST_SEVEN_PI_6_LO; closer = 1u; other = 2u;
+                closer = 1u; other = 2u;
+                by_direction = oa < ord_of(FOUR_PI_3_F);
+                t = by_direction ? (alpha_rad - SEVEN_PI_6_F) - FAST_SEVEN_PI_6_LO
+                                 : (THREE_PI_2_F - alpha_rad) + THREE_PI_2_LO;
             } else {
-                x = (ELEVEN_PI_6_F - alpha_rad) + FAST_ELEVEN_PI_6_LO; closer = 2u; other = 1u;
+                closer = 2u; other = 1u;
+                by_direction = oa >= ord_of(FIVE_PI_3_F);
+                t = by_direction ? (ELEVEN_PI_6_F - alpha_rad) + FAST_ELEVEN_PI_6_LO
+                                 : (alpha_rad - THREE_PI_2_F) - THREE_PI_2_LO;
             }
         }
-        shares_of(ord_of(x) > 0 ? x : 0.0f, &s[other], &s[closer]);
-        s[other] = twice(s[other]);
+        halves_of(ord_of(t) > 0 ? t : 0.0f, &h, &cp);
+        s[closer] = cp + h;
+        s[other] = by_direction ? twice(h) : cp - h;
     }
     /* (2.40) in turns: k sqrt(C (2 L0 - C)), or k sqrt(C (2 L0 - C) (L0 - C)) with the variable
      * radius (k from the plan), C = K s, so that ck = kc s = k C. */

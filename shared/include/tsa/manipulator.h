@@ -72,11 +72,11 @@ tsa_status_t tsa_manip_inverse3(const tsa_manip_params_t *p, float beta_rad, flo
 
 /* The three-TSA inverse prepared for one arm (the device's bending space): the parameters and
  * twist directions checked and folded into constants once, so that a (beta, alpha) row costs two
- * polynomial sines and two square roots (no library trigonometry, no division). For identical
- * TSAs 120 deg apart, (2.37)-(2.39) are C_start = K sin(alpha - a), C_end = K sin(b - alpha) with
- * K = (2/sqrt 3) C_res and [a, b) the region's TSA directions; the offsets from a and b are taken
- * with two-part constants, so an almost idle TSA's contraction keeps its relative accuracy (where
- * the square root of (2.40) amplifies an absolute error). Same domain and status codes as
+ * short polynomials and two square roots (no library trigonometry, no division). For identical
+ * TSAs 120 deg apart, (2.37)-(2.39) are C_a = K sin(b - alpha), C_b = K sin(alpha - a) with
+ * K = (2/sqrt 3) C_res and [a, b) the region's TSA directions; offsets are taken with two-part
+ * constants, so an almost idle TSA's contraction keeps its relative accuracy (where the square
+ * root of (2.40) amplifies an absolute error). Same domain and status codes as
  * tsa_manip_inverse3; the result in turns. Agreement with tsa_manip_inverse3 (docs/manipulator.md):
  * |turns - theta / (2 pi)| <= TSA_MANIP_FAST_TURNS_ABS + TSA_MANIP_FAST_TURNS_REL |turns|. */
 typedef struct {
