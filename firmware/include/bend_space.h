@@ -24,7 +24,9 @@ namespace bend {
 // it and all three are in mask; anything else: TSA_ERR_STATE (*bad_channel: the first offender).
 tsa_status_t mask_of(uint8_t mask, const tsa_params_channel_t ch[TSA_NUM_CHANNELS], uint8_t *bend_mask,
                      uint8_t *bad_channel);
-// (beta_d, alpha_d) -> turns of channels 0..2 (*clamped: beta_d was outside [0, pi/3]).
+// (beta_d, alpha_d) -> turns of channels 0..2 (*clamped: beta_d was outside [0, pi/3]). ~5,000
+// cycles. Main loop only: the prepared plan is this module's state, remade here when channel 0's
+// string or a twist direction changed (a caller in the tick could remake it under a main-loop row).
 tsa_status_t to_turns(const tsa_params_channel_t ch[TSA_NUM_CHANNELS], float beta_rad, float alpha_rad,
                       float turns[3], bool *clamped);
 // Sets TSA_FAULT_SP_CLAMPED on the arm's channels (between ticks).
