@@ -289,3 +289,196 @@ tsa_status_t tsa_manip_inverse3(const tsa_manip_params_t *p, float beta_rad, flo
     for (i = 0u; i < TSA_MANIP_N_TSA; ++i) theta_rad[i] = th[i];
     return TSA_OK;
 }
+
+/* Two-part angles: HI (the nearest float, the constants above) + LO is the angle to ~1e-15 rad;
+ * x - HI is exact for x within a factor 2 of HI (Sterbenz), so an offset from a TSA's direction
+ * keeps its relative accuracy however small it is. */
+#define FAST_PI_6_LO -1.457046306e-08f
+#define FAST_HALF_PI_LO -4.371138829e-08f
+#define FAST_SEVEN_PI_6_LO 1.721604548e-08f
+#define FAST_ELEVEN_PI_6_LO 1.973527759e-07f
+#define FIVE_PI_6_F 2.61799387799149436539f
+#define FIVE_PI_6_LO 4.635697337e-08f
+#define THREE_PI_2_F 4.71238898038468985769f
+#define THREE_PI_2_LO -1.192488064e-08f
+#define PI_3_F 1.04719755119659774615f
+#define TWO_PI_3_F 2.09439510239319549231f
+#define FOUR_PI_3_F 4.18879020478639098462f
+#define FIVE_PI_3_F 5.23598775598298873077f
+#define TWO_OVER_SQRT3_F 1.15470053837925152902f
+#define FOLD_L_RATIO_F 0.57735026918962576f     /* tsa_kin.c: the variable radius folds at L = L0 / sqrt 3 */
+
+/* sin t / 2 (*half_sin) and (sqrt 3 / 2) cos t (*cos_part) for 0 <= t <= pi/6: the polynomials are
+ * fitted on [0, pi/6] for the least largest error (sin t = t P(t^2): 1.3e-7 relative; cos t =
+ * Q(t^2): 1.1e-9 absolute; 2.3e-7 and 1.2e-7 relative with float rounding). A region's two shares
+ * (sin of each TSA's offset from the other's direction, the offsets adding up to 2 pi / 3) are
+ *   within pi/6 of a TSA direction, t that offset: sin(2 pi/3 - t) = c + h and sin t = 2 h;
+ *   within pi/6 of the region's middle, t the offset from it: sin(pi/3 + t) = c + h and
+ *   sin(pi/3 - t) = c - h
+ * (h = sin t / 2, c = (sqrt 3 / 2) cos t; no cancellation: c >= 3/4 > h). */
+static void halves_of(float t, float *half_sin, float *cos_part)
+{
+    float t2 = t * t;
+    float p = 4.1259033605e-03f;
+    float q = -1.1910877656e-03f;
+    p = p * t2 - 8.3329126239e-02f;
+    q = q * t2 + 3.6082386971e-02f;
+    p = p * t2 + 4.9999994040e-01f;
+    q = q * t2 - 4.3301260471e-01f;
+    *half_sin = p * t;
+    *cos_part = q * t2 + 8.6602538824e-01f;
+}
+
+/* The bits of a float as an int32: for floats >= +0 (and any float against a positive one) they
+ * order as the floats do, and a compare costs a few cycles instead of a library call on the AVR.
+ * Equal bits: equal floats (apart from -0 and NaN, which callers rule out). */
+static int32_t ord_of(float v)
+{
+    union {
+        float f;
+        int32_t i;
+    } u;
+    u.f = v;
+    return u.i;
+}
+
+/* 2 v for a normal v >= 0 (the exponent one up), 0 for 0: a float multiply saved. */
+static float twice(float v)
+{
+    union {
+        float f;
+        int32_t i;
+    } u;
+    u.f = v;
+    if (u.i >= (INT32_C(1) << 23)) {
+        u.i += INT32_C(1) << 23;
+        return u.f;
+    }
+    return v + v;
+}
+
+tsa_status_t tsa_manip_inverse3_prepare(const tsa_manip_params_t *p, const int8_t direction[3],
+                                        tsa_manip_inverse3_plan_t *plan)
+{
+    float k, kc;
+    uint8_t i;
+    tsa_status_t st;
+    if (direction == 0 || plan == 0) return TSA_ERR_NULL;
+    st = tsa_manip_params_check(p);
+    if (st != TSA_OK) return st;
+    for (i = 0u; i < TSA_MANIP_N_TSA; ++i) {
+        if (direction[i] != 1 && direction[i] != -1) return TSA_ERR_DOMAIN;
+    }
+    k = 1.0f / (TWO_PI_F * p->tsa.r0_m);
+    if (p->tsa.variable_radius) k /= sqrtf(p->tsa.L0_m);
+    kc = k * TWO_OVER_SQRT3_F;
+    plan->slack_k = slack_of(p) * kc;
+    plan->R_k = p->R_m * kc;
+    plan->L0_m = p->tsa.L0_m;
+    plan->L0_kc = p->tsa.L0_m * kc;
+    plan->two_L0_k = 2.0f * p->tsa.L0_m * k;
+    plan->turns_per_root = k;
+    for (i = 0u; i < TSA_MANIP_N_TSA; ++i) plan->direction[i] = direction[i];
+    plan->variable_radius = p->tsa.variable_radius;
+    return TSA_OK;
+}
+
+tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, float beta_rad, float alpha_rad,
+                                      float turns[3])
+{
+    float s[TSA_MANIP_N_TSA] = {0.0f, 0.0f, 0.0f}; /* contraction / K: at most two non-zero */
+    float out[TSA_MANIP_N_TSA];
+    float kc, ck, root;
+    int32_t ob, oa;
+    uint8_t i;
+    if (plan == 0 || turns == 0) return TSA_ERR_NULL;
+    /* tsa_manip_check_bend / _check_direction (-0 is 0; NaN and infinity fail the range, then are
+     * told apart: TSA_ERR_NAN) */
+    ob = ord_of(beta_rad);
+    if (ob == INT32_MIN) ob = 0;
+    if (ob < 0 || ob > ord_of(HALF_PI_F)) return isfinite(beta_rad) ? TSA_ERR_DOMAIN : TSA_ERR_NAN;
+    oa = ord_of(alpha_rad); /* a negative float's bits: the sign bit and its magnitude's */
+    if (oa < 0 ? (oa & INT32_MAX) > ord_of(PI_6_F) : oa > ord_of(ELEVEN_PI_6_F)) {
+        return isfinite(alpha_rad) ? TSA_ERR_DOMAIN : TSA_ERR_NAN;
+    }
+    /* resultant_of in units of the plan: kc = k K = k (2 / sqrt 3) C_res */
+    kc = plan->slack_k + beta_rad * plan->R_k;
+    if (ord_of(kc) < 0) {
+        if (kc < -4.0f * TSA_FLOAT_EPS * plan->L0_kc) return TSA_ERR_UNREACHABLE;
+        kc = 0.0f;
+    }
+    if (!(ord_of(kc) < ord_of(plan->L0_kc))) return TSA_ERR_DOMAIN;
+    /* The region [a, b) and its TSAs (index 0: TSA 1 at pi/2, 1: TSA 2 at 7pi/6, 2: TSA 3 at -pi/6);
+     * the boundary directions themselves: a single TSA (2.39). C = K s: s = sqrt 3 / 2 there. Inside,
+     * C_a = K sin(b - alpha), C_b = K sin(alpha - a); the smaller offset is taken from the nearer
+     * direction (alpha below or above the region's middle), with its two-part constant. The int
+     * compares against positive constants also order negative alphas (their bits are negative). */
+    if (oa == ord_of(HALF_PI_F)) {
+        s[0] = SQRT3_2_F;
+    } else if (oa == ord_of(SEVEN_PI_6_F)) {
+        s[1] = SQRT3_2_F;
+    } else if (oa == ord_of(-PI_6_F) || oa == ord_of(ELEVEN_PI_6_F)) {
+        s[2] = SQRT3_2_F;
+    } else {
+        float t, h, cp;
+        uint8_t closer, other; /* the TSA the direction is nearer to (the larger share), the other */
+        uint8_t by_direction;  /* t measured from closer's direction (else from the region's middle) */
+        if (oa < ord_of(HALF_PI_F)) { /* (2.37): TSAs 3 and 1 */
+            if (oa < ord_of(PI_6_F)) {
+                closer = 2u; other = 0u;
+                by_direction = oa < 0; /* alpha < 0 */
+                t = by_direction ? (alpha_rad + PI_6_F) + FAST_PI_6_LO : (PI_6_F - alpha_rad) + FAST_PI_6_LO;
+            } else {
+                closer = 0u; other = 2u;
+                by_direction = oa >= ord_of(PI_3_F);
+                t = by_direction ? (HALF_PI_F - alpha_rad) + FAST_HALF_PI_LO : (alpha_rad - PI_6_F) - FAST_PI_6_LO;
+            }
+        } else if (oa < ord_of(SEVEN_PI_6_F)) { /* (2.38): TSAs 1 and 2 */
+            if (oa < ord_of(FIVE_PI_6_F)) {
+                closer = 0u; other = 1u;
+                by_direction = oa < ord_of(TWO_PI_3_F);
+                t = by_direction ? (alpha_rad - HALF_PI_F) - FAST_HALF_PI_LO : (FIVE_PI_6_F - alpha_rad) + FIVE_PI_6_LO;
+            } else {
+                closer = 1u; other = 0u;
+                by_direction = oa >= ord_of(PI_F);
+                t = by_direction ? (SEVEN_PI_6_F - alpha_rad) + FAST_SEVEN_PI_6_LO
+                                 : (alpha_rad - FIVE_PI_6_F) - FIVE_PI_6_LO;
+            }
+        } else { /* (2.39): TSAs 2 and 3 */
+            if (oa < ord_of(THREE_PI_2_F)) {
+                closer = 1u; other = 2u;
+                by_direction = oa < ord_of(FOUR_PI_3_F);
+                t = by_direction ? (alpha_rad - SEVEN_PI_6_F) - FAST_SEVEN_PI_6_LO
+                                 : (THREE_PI_2_F - alpha_rad) + THREE_PI_2_LO;
+            } else {
+                closer = 2u; other = 1u;
+                by_direction = oa >= ord_of(FIVE_PI_3_F);
+                t = by_direction ? (ELEVEN_PI_6_F - alpha_rad) + FAST_ELEVEN_PI_6_LO
+                                 : (alpha_rad - THREE_PI_2_F) - THREE_PI_2_LO;
+            }
+        }
+        halves_of(ord_of(t) > 0 ? t : 0.0f, &h, &cp);
+        s[closer] = cp + h;
+        s[other] = by_direction ? twice(h) : cp - h;
+    }
+    /* (2.40) in turns: k sqrt(C (2 L0 - C)), or k sqrt(C (2 L0 - C) (L0 - C)) with the variable
+     * radius (k from the plan), C = K s, so that ck = kc s = k C. */
+    for (i = 0u; i < TSA_MANIP_N_TSA; ++i) {
+        root = 0.0f;
+        if (ord_of(s[i]) != 0) {
+            ck = kc * s[i];
+            /* C < L0: ck < L0 k, whose bits are 2 L0 k's with the exponent one less */
+            if (!(ord_of(ck) < ord_of(plan->two_L0_k) - (INT32_C(1) << 23))) return TSA_ERR_UNREACHABLE;
+            root = ck * (plan->two_L0_k - ck);
+            if (plan->variable_radius) {
+                float len = plan->L0_m - ck / plan->turns_per_root;
+                if (!(len > FOLD_L_RATIO_F * plan->L0_m)) return TSA_ERR_UNREACHABLE;
+                root *= len;
+            }
+            root = sqrtf(root);
+        }
+        out[i] = plan->direction[i] < 0 ? -root : root;
+    }
+    for (i = 0u; i < TSA_MANIP_N_TSA; ++i) turns[i] = out[i];
+    return TSA_OK;
+}

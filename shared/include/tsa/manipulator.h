@@ -70,6 +70,37 @@ tsa_status_t tsa_manip_inverse3_contraction(const tsa_manip_params_t *p, float b
 tsa_status_t tsa_manip_inverse3(const tsa_manip_params_t *p, float beta_rad, float alpha_rad,
                                 const int8_t direction[3], float theta_rad[3]);
 
+/* The three-TSA inverse prepared for one arm (the device's bending space): the parameters and
+ * twist directions checked and folded into constants once, so that a (beta, alpha) row costs two
+ * short polynomials and two square roots (no library trigonometry, no division). For identical
+ * TSAs 120 deg apart, (2.37)-(2.39) are C_a = K sin(b - alpha), C_b = K sin(alpha - a) with
+ * K = (2/sqrt 3) C_res and [a, b) the region's TSA directions; offsets are taken with two-part
+ * constants, so an almost idle TSA's contraction keeps its relative accuracy (where the square
+ * root of (2.40) amplifies an absolute error). Same domain and status codes as
+ * tsa_manip_inverse3; the result in turns. Agreement with tsa_manip_inverse3 (docs/manipulator.md):
+ * |turns - theta / (2 pi)| <= TSA_MANIP_FAST_TURNS_ABS + TSA_MANIP_FAST_TURNS_REL |turns|. */
+typedef struct {
+    float slack_k;        /* (L0 - X0 - delta) k 2 / sqrt 3: the resultant contraction at beta = 0 in units of
+                           * k / cos(pi/6) (k below; 1 / cos(pi/6) is (2.37)-(2.39)'s) */
+    float R_k;            /* R k 2 / sqrt 3 */
+    float L0_m;
+    float L0_kc;          /* L0 k 2 / sqrt 3 */
+    float two_L0_k;       /* 2 L0 k */
+    float turns_per_root; /* k = 1 / (2 pi r0), or 1 / (2 pi r0 sqrt(L0)) with the variable radius */
+    int8_t direction[3];
+    uint8_t variable_radius;
+} tsa_manip_inverse3_plan_t;
+
+/* cffi-skip-begin */
+#define TSA_MANIP_FAST_TURNS_ABS 2e-6f
+#define TSA_MANIP_FAST_TURNS_REL 1e-6f
+/* cffi-skip-end */
+
+tsa_status_t tsa_manip_inverse3_prepare(const tsa_manip_params_t *p, const int8_t direction[3],
+                                        tsa_manip_inverse3_plan_t *plan);
+tsa_status_t tsa_manip_inverse3_turns(const tsa_manip_inverse3_plan_t *plan, float beta_rad, float alpha_rad,
+                                      float turns[3]);
+
 #ifdef __cplusplus
 }
 #endif
