@@ -21,7 +21,7 @@ def test_every_message_and_field_is_documented() -> None:
 
 
 def test_every_parameter_field_and_range_is_documented() -> None:
-    for block in ("global", "channel", "adaptive"):
+    for block in ("global", "channel", "adaptive", "bend"):
         for f in p.param_fields(block):
             assert f"| {f.index} | `{f.name}` | {f.type} | {f.min:g} | {f.max:g} |" in DOC, f.name
 

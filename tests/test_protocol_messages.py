@@ -51,7 +51,7 @@ def test_every_command_has_a_reply_rule_and_a_kind() -> None:
             assert m.kind == "effect", name  # a command with an effect answers with an ACK, cached
         else:
             assert _REPLY_TO[p.msg_id(m.reply)] == m.id, name
-    assert {n for n, m in p.MESSAGES.items() if m.is_query} == {"get_status", "get_params", "get_diag", "get_models", "get_adaptive"}
+    assert {n for n, m in p.MESSAGES.items() if m.is_query} == {"get_status", "get_params", "get_diag", "get_models", "get_adaptive", "get_bend_loop"}
     assert p.MESSAGES["ping"].kind == "session" and p.MESSAGES["ping"].reply == "hello"
 
 

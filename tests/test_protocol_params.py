@@ -12,7 +12,7 @@ import pytest
 from tsactl.device import protocol as p
 from tsactl.native._tsa_c import ffi, lib
 
-BLOCKS = ["global", "channel", "adaptive"]
+BLOCKS = ["global", "channel", "adaptive", "bend"]
 
 
 @pytest.mark.parametrize("block", BLOCKS)
@@ -76,6 +76,7 @@ def test_every_cross_field_refusal_names_a_field_with_a_rule_text() -> None:
         ("global", {"sps_v_at_0mm": 2.0, "sps_v_at_225mm": 2.05}),
         ("global", {"baud_code": 2, "tick_period_us": 1000, "telemetry_decimation": 1}),
         ("adaptive", {"hx711_pulses": 26}),
+        ("bend", {"enabled": 1, "limit_deg": 0.0}),
     ]
     named = []
     for block, values in violations:

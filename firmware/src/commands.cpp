@@ -9,6 +9,7 @@
 #include <util/atomic.h>
 
 #include "adaptive.h"
+#include "bend_loop.h"
 #include "config.h"
 #include "control.h"
 #include "current.h"
@@ -112,6 +113,9 @@ void load_defaults()
     tsa_params_adaptive_default(&a);
     adaptive::apply(a);
 #endif
+    tsa_params_bend_t b;
+    tsa_params_bend_default(&b);
+    bend_loop::apply(b);
 }
 
 // Telemetry this often fits the line UART0 runs at now (tsa_params_validate checks the block's
@@ -252,6 +256,17 @@ void cmd_set_params(const Payload &in)
         ack();
         return;
     }
+    if (m.block == TSA_PARAM_BLOCK_BEND) {
+        if (!TSA_FW_IMU) {
+            nak(TSA_ERR_STATE, TSA_NO_FIELD, m.block);  // the IMU (and its loop) is not in this build
+            return;
+        }
+        tsa_params_bend_t b;
+        memcpy(&b, m.data, sizeof(b));
+        bend_loop::apply(b);
+        ack();
+        return;
+    }
     if (m.block == TSA_PARAM_BLOCK_CHANNEL) {
         const tsa_params_channel_t *p = (const tsa_params_channel_t *)(const void *)m.data;
         if (!adaptive::space_allowed(m.channel, p->setpoint_space)) {
@@ -292,6 +307,9 @@ void cmd_get_params(const Payload &in)
     } else if (m.block == TSA_PARAM_BLOCK_ADAPTIVE && m.channel == 0 && TSA_FW_ADAPTIVE) {
         out.params.len = sizeof(tsa_params_adaptive_t);
         memcpy(out.params.data, &adaptive::params(), sizeof(tsa_params_adaptive_t));
+    } else if (m.block == TSA_PARAM_BLOCK_BEND && m.channel == 0 && TSA_FW_IMU) {
+        out.params.len = sizeof(tsa_params_bend_t);
+        memcpy(out.params.data, &bend_loop::params(), sizeof(tsa_params_bend_t));
     } else {
         nak(TSA_ERR_RANGE, TSA_NO_FIELD, m.block);
         return;
@@ -333,6 +351,10 @@ void cmd_set_setpoint(const Payload &in)
     uint8_t bend_mask = 0, bad = TSA_NO_FIELD;
     bool clamped = false;
     tsa_status_t bst = bend::mask_of(m.mask, params_channel, &bend_mask, &bad);
+    if (bst == TSA_OK && bend_mask && bend_loop::latched()) {
+        nak(TSA_ERR_STATE, bend_loop::latched(), TSA_NAK_BLOCK_BEND_LOOP);  // the IMU loop lost its IMU
+        return;
+    }
     if (bst == TSA_OK && bend_mask) {
         bad = 0;
         bst = bend::to_turns(params_channel, m.value[0], m.value[1], turns, &clamped);
@@ -376,6 +398,9 @@ void cmd_set_setpoint(const Payload &in)
             }
         }
     }
+    if (bend_mask) {
+        bend_loop::on_bend_command(false);
+    }
     control::set_hold((uint8_t)(m.mask & ~model_mask & ~volts_mask), turns);
     control::set_model_desired(model_mask, m.value);
     control::set_open_loop(volts_mask, duty, volts_clamped);
@@ -405,6 +430,10 @@ void cmd_stream_setpoints(const Payload &in)
     tsa_status_t bst = bend::mask_of(m.mask, params_channel, &bend_mask, &bad);
     float bend_rows[TSA_STREAM_MAX_TICKS][TSA_NUM_CHANNELS];  // the rows with the arm's columns in turns
     const float(*values)[TSA_NUM_CHANNELS] = m.value;
+    if (bst == TSA_OK && bend_mask && bend_loop::latched()) {
+        nak(TSA_ERR_STATE, bend_loop::latched(), TSA_NAK_BLOCK_BEND_LOOP);  // the IMU loop lost its IMU
+        return;
+    }
     if (bst == TSA_OK && bend_mask) {
         memcpy(bend_rows, m.value, sizeof(bend_rows));
         for (uint8_t r = 0; r < m.rows && bst == TSA_OK; ++r) {
@@ -439,6 +468,9 @@ void cmd_stream_setpoints(const Payload &in)
             }
         }
     }
+    if (bend_mask) {
+        bend_loop::on_bend_command(true);
+    }
     uint8_t bad_channel = TSA_NO_FIELD;
     tsa_status_t st = control::stream_push(m.mask, m.rows, values, kinds, slow_mask, stream_value, &bad_channel);
     if (st == TSA_ERR_STATE && bad_channel < TSA_NUM_CHANNELS &&
@@ -459,12 +491,14 @@ void cmd_stream_setpoints(const Payload &in)
 
 void cmd_clear_faults(const Payload &in)
 {
+    bend_loop::clear_faults(in.clear_faults.mask, in.clear_faults.keep);
     control::clear_faults(in.clear_faults.mask, in.clear_faults.keep);
     ack();
 }
 
 void cmd_estop(const Payload &)
 {
+    bend_loop::reset();
     control::estop();
     ack();
 }
@@ -601,6 +635,7 @@ void cmd_stream_counts(const Payload &in)
 
 void cmd_flush_setpoints(const Payload &)
 {
+    bend_loop::reset();
     control::flush_setpoints();
     ack();
 }

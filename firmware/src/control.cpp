@@ -9,6 +9,7 @@
 #include <util/atomic.h>
 
 #include "adaptive.h"
+#include "bend_loop.h"
 #include "config.h"
 #include "control_internal.h"
 #include "current.h"
@@ -219,6 +220,9 @@ void control_channel(uint8_t c, int16_t raw, const int32_t *row, uint8_t row_kin
     if (models::tick_target(c, g.cpr, &model_target, &s.faults)) {
         sp = model_target;
         s.hold = model_target;
+    }
+    if (c < 3) {
+        sp += bend_loop::offset_counts[c];  // the bending space's IMU loop (bend_loop.h): 0 when off
     }
     // Incoming setpoints were clamped on arrival; limits changed since then are applied here.
     if (sp > g.limit_max_counts) {

@@ -7,6 +7,7 @@
 #include <avr/wdt.h>
 
 #include "adaptive.h"
+#include "bend_loop.h"
 #include "commands.h"
 #include "hx711.h"
 #include "config.h"
@@ -91,6 +92,7 @@ int main()
         control::note_loop_pass();
         hostlink::service_link();
         imu::poll();
+        bend_loop::poll();
         storage::save_step();
 #if TSA_FW_ADAPTIVE
         hx711::poll();

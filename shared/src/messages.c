@@ -27,6 +27,7 @@ TSA_CHECK_SIZE(tsa_msg_set_telemetry_t, 2);
 TSA_CHECK_SIZE(tsa_msg_zero_encoders_t, 1);
 TSA_CHECK_SIZE(tsa_msg_telemetry_t, 68);
 TSA_CHECK_SIZE(tsa_msg_models_t, 96);
+TSA_CHECK_SIZE(tsa_msg_bend_loop_t, 12);
 TSA_CHECK_SIZE(tsa_msg_model_chunk_t, 4 + TSA_MODEL_CHUNK_MAX_BYTES);
 TSA_CHECK_SIZE(tsa_msg_model_commit_t, 4);
 TSA_CHECK_FITS(tsa_msg_model_chunk_t);

@@ -24,6 +24,7 @@ _Static_assert(sizeof(tsa_params_global_t) <= TSA_PARAM_MAX_BYTES, "global block
 _Static_assert(offsetof(tsa_params_channel_t, setpoint_space) == 40, "channel block: setpoint_space");
 _Static_assert(sizeof(tsa_params_adaptive_t) == 56, "adaptive block layout");
 _Static_assert(sizeof(tsa_params_adaptive_t) <= TSA_PARAM_MAX_BYTES, "adaptive block fits SET_PARAMS");
+_Static_assert(sizeof(tsa_params_bend_t) == 20, "bend block layout");
 _Static_assert(TSA_RIG_SPS_RANGE_MM == 225, "sps_v_at_225mm is the output at the sensor's full stroke");
 
 #define FIELD(type_, member, ctype, lo, hi, unit)                                                    \
@@ -98,6 +99,17 @@ static const tsa_param_field_t ADAPTIVE_FIELDS[] TSA_ROM = {
     FIELD(tsa_params_adaptive_t, hx711_pulses, TSA_PARAM_T_U8, 25, 27, "pulses"),
 };
 
+#define BD_LIMIT_DEG 2
+
+static const tsa_param_field_t BEND_FIELDS[] TSA_ROM = {
+    FIELD(tsa_params_bend_t, ki_per_s, TSA_PARAM_T_F32, 0.0f, 20.0f, "1/s"),
+    FIELD(tsa_params_bend_t, kp, TSA_PARAM_T_F32, 0.0f, 2.0f, ""),
+    FIELD(tsa_params_bend_t, limit_deg, TSA_PARAM_T_F32, 0.0f, 30.0f, "deg"),
+    FIELD(tsa_params_bend_t, settle_rev, TSA_PARAM_T_F32, 0.0f, 20.0f, "rev"),
+    FIELD(tsa_params_bend_t, stale_ms, TSA_PARAM_T_U16, 20, 2000, "ms"),
+    FIELD(tsa_params_bend_t, enabled, TSA_PARAM_T_U8, 0, 1, ""),
+};
+
 #define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
 #define TSA_STR_(x) #x
 #define TSA_STR(x) TSA_STR_(x)
@@ -118,6 +130,8 @@ static const tsa_param_rule_t RULES[] TSA_ROM = {
      TSA_PARAM_BLOCK_GLOBAL, TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION, {0, 0}},
     {TSA_NAME("must be 25 (channel A, gain 128) or 27 (channel A, gain 64): the load cell is on channel A"),
      TSA_PARAM_BLOCK_ADAPTIVE, AD_HX711_PULSES, {0, 0}},
+    {TSA_NAME("must be above 0 when enabled is 1: a loop allowed no correction corrects nothing"),
+     TSA_PARAM_BLOCK_BEND, BD_LIMIT_DEG, {0, 0}},
 };
 
 uint8_t tsa_params_rule_count(void) { return (uint8_t)COUNT_OF(RULES); }
@@ -149,6 +163,10 @@ static const tsa_param_field_t *block_fields(uint8_t block, uint8_t *count, size
         *count = (uint8_t)COUNT_OF(ADAPTIVE_FIELDS);
         *size = sizeof(tsa_params_adaptive_t);
         return ADAPTIVE_FIELDS;
+    case TSA_PARAM_BLOCK_BEND:
+        *count = (uint8_t)COUNT_OF(BEND_FIELDS);
+        *size = sizeof(tsa_params_bend_t);
+        return BEND_FIELDS;
     default:
         *count = 0;
         *size = 0;
@@ -271,6 +289,24 @@ tsa_status_t tsa_params_adaptive_default(tsa_params_adaptive_t *p)
     return TSA_OK;
 }
 
+tsa_status_t tsa_params_bend_default(tsa_params_bend_t *p)
+{
+    if (p == NULL) {
+        return TSA_ERR_NULL;
+    }
+    memset(p, 0, sizeof(*p));
+    /* Off. When on: a pure integral loop (the IMU's 3.5 deg noise passes a proportional term
+     * straight to the motors) that trims the steady error once the motors arrived, at most 10 deg. */
+    p->ki_per_s = 1.0f;
+    p->kp = 0.0f;
+    p->limit_deg = 10.0f;
+    p->settle_rev = 0.5f;
+    p->stale_ms = 500; /* the driver's own silence limit (TSA_IMU_FAULT_SILENT): a host filling the ring
+                        * keeps the main loop busy converting rows and delays the reports by ~0.1 s */
+    p->enabled = 0;
+    return TSA_OK;
+}
+
 /* Field value as a float; *finite = 0 for a NaN/inf float field. */
 static float field_value(const uint8_t *bytes, const tsa_param_field_t *f, int *finite)
 {
@@ -363,6 +399,15 @@ tsa_status_t tsa_params_validate(uint8_t block, const void *data, size_t len, ui
         memcpy(&a, data, sizeof(a));
         if (a.hx711_pulses == 26) {
             *bad_field = AD_HX711_PULSES;
+            return TSA_ERR_PARAM;
+        }
+        return TSA_OK;
+    }
+    if (block == TSA_PARAM_BLOCK_BEND) {
+        tsa_params_bend_t b;
+        memcpy(&b, data, sizeof(b));
+        if (b.enabled && !(b.limit_deg > 0.0f)) {
+            *bad_field = BD_LIMIT_DEG;
             return TSA_ERR_PARAM;
         }
         return TSA_OK;

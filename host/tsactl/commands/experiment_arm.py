@@ -97,7 +97,8 @@ def _finish(result: Any, out_dir: Path, kw: dict[str, Any], report: dict[str, An
     from tsactl.experiments.arm import json_summary, plot_result, table_lines  # noqa: PLC0415
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    logs = [str(rec.write(out_dir / f"{result.name}.csv")) for rec in result.recordings]
+    logs = [str(rec.write(out_dir / f"{result.name if k == 0 or rec.name == result.name else rec.name}.csv"))
+            for k, rec in enumerate(result.recordings)]
     plot = str(plot_result(result, out_dir / f"{result.name}.png")) if kw["plot"] else None
     summary = {"experiment": result.name, "where": where, "figures": [list(r) for r in result.rows],
                **json_summary(result), "logs": logs, "plot": plot, **report}
@@ -240,13 +241,20 @@ def arm_multi_tsa_cmd(count: int, hold_s: float, seed: int, **kw: Any) -> None:
 @click.option("--seed", type=int, default=1, show_default=True, help="Seed of the random targets.")
 @click.option("--tick-us", "tick_period_us", type=click.IntRange(1000, 40000), default=8000, show_default=True,
               help="Control period (ch. 2.5.4: 8 ms).")
+@click.option("--imu-loop", "imu_loop", is_flag=True,
+              help="With the device's IMU loop on (parameter block bend, docs/manipulator.md \"IMU loop\").")
+@click.option("--compare", is_flag=True, help="Run the trajectory twice, open loop and with the IMU loop on.")
+@click.option("--loop-params", "loop_params", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              default=None, help="A parameter file whose [bend] section sets the IMU loop (gains, limit, ...).")
 @_from_log
 @arm_options
 @experiment_errors
-def arm_open_loop_cmd(count: int, hold_s: float, seed: int, **kw: Any) -> None:
+def arm_open_loop_cmd(count: int, hold_s: float, seed: int, imu_loop: bool, compare: bool, loop_params: Path | None,
+                      **kw: Any) -> None:
     """Fig. 2.13: random (beta_d, alpha_d), beta_d in [0, pi/3], alpha_d in [-pi/6, pi/2], streamed
     through the device's bending space (its inverse model (2.36)-(2.40)); the IMU's bend and
-    direction against the desired ones."""
+    direction against the desired ones. --imu-loop: with the device's IMU loop on; --compare: both,
+    the same trajectory."""
     from tsactl.experiments import arm  # noqa: PLC0415
 
     log = kw.pop("from_log", None)
@@ -254,9 +262,21 @@ def arm_open_loop_cmd(count: int, hold_s: float, seed: int, **kw: Any) -> None:
         return analyse_log("arm-open-loop", log, kw, arm.open_loop_summary)
     from tsactl.runs.trajectory import random_bends  # noqa: PLC0415
 
+    loop: dict[str, Any] = {}
+    if loop_params is not None:
+        from tsactl.device.paramfile import load  # noqa: PLC0415
+
+        loop = dict(load(loop_params).bend)
     traj = random_bends(hold_s, count, seed=seed)
-    run_arm_experiment("arm-open-loop", kw, kw["tick_period_us"], lambda s, bar: arm.run_open_loop(s, traj, bar),
-                       arm.open_loop_summary, traj.description)
+    if compare:
+        run_arm_experiment("arm-open-loop", kw, kw["tick_period_us"],
+                           lambda s, bar: arm.run_open_loop_compare(s, traj, bar, imu_loop=loop),
+                           lambda recs: arm.open_loop_compare_summary(*recs),
+                           traj.description + ", open loop then IMU loop")
+        return
+    run_arm_experiment("arm-open-loop", kw, kw["tick_period_us"],
+                       lambda s, bar: arm.run_open_loop(s, traj, bar, imu_loop=loop if imu_loop else None),
+                       arm.open_loop_summary, traj.description + (", IMU loop" if imu_loop else ""))
 
 
 @experiment.command("arm-velocity", short_help='Fig. 2.10: 3.6 V step, the three bending-velocity models.')

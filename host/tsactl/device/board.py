@@ -38,6 +38,8 @@ from tsactl.device.transport import TransportError, open_transport, pulse_reset
 from tsactl.device.spaces import SPACE_CODES, SPACE_NAMES  # noqa: F401 (re-exported)
 #: the soft arm's channels (TSAs 1-3), which the bending space drives together
 ARM_CHANNELS: tuple[int, ...] = (1, 2, 3)
+#: parameter blocks one per board (channel 0 in SET_PARAMS / GET_PARAMS)
+BOARD_BLOCKS: tuple[str, ...] = ("global", "adaptive", "bend")
 
 # Which command a device reply answers (replies other than ACK/NAK), from the message table.
 _REPLY_TO: dict[int, int] = {p.MSG_IDS[m.reply]: m.id for m in p.MESSAGES.values()
@@ -450,14 +452,14 @@ class Board:
         return self._request("get_diag")
 
     def get_params(self, block: str, channel: int = 1) -> dict[str, Any]:
-        ch = 0 if block in ("global", "adaptive") else channel_index(channel)
+        ch = 0 if block in BOARD_BLOCKS else channel_index(channel)
         r = self._request("get_params", block=p.block_id(block), channel=ch)
         return p.unpack_params(block, bytes(r["data"][: r["len"]]))
 
     def set_params(self, block: str, values: Mapping[str, Any], channel: int = 1,
                    base: Mapping[str, Any] | None = None) -> None:
         """Write a block; fields not in ``values`` keep the device's current values."""
-        ch = 0 if block in ("global", "adaptive") else channel_index(channel)
+        ch = 0 if block in BOARD_BLOCKS else channel_index(channel)
         if base is None:
             base = self.get_params(block, channel)
         data = p.pack_params(block, values, base=base)
@@ -819,6 +821,11 @@ class Board:
     def adaptive(self) -> dict[str, Any]:
         """ADAPTIVE: the adaptive space's estimates, state and tick cost (tsa_msg_adaptive_t)."""
         return self._request("get_adaptive")
+
+    def bend_loop(self) -> dict[str, Any]:
+        """BEND_LOOP: the bending space's IMU loop: TSA_BEND_LOOP_* state bits, the correction and the
+        last error as bend-plane x, y (0.01 deg), the reports it used (tsa_msg_bend_loop_t)."""
+        return self._request("get_bend_loop")
 
     def _space(self, ch: int) -> str:
         return SPACE_NAMES.get(int(self.get_params("channel", ch)["setpoint_space"]), "?")

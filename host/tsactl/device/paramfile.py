@@ -50,9 +50,11 @@ class ParamSet:
     channels: dict[int, dict[str, Any]]
     #: [adaptive]: the adaptive space's block (one per board, not in the EEPROM image)
     adaptive: dict[str, Any] = field(default_factory=dict)
+    #: [bend]: the bending space's IMU loop (one per board, not in the EEPROM image)
+    bend: dict[str, Any] = field(default_factory=dict)
 
     def is_empty(self) -> bool:
-        return not self.global_ and not any(self.channels.values()) and not self.adaptive
+        return not self.global_ and not any(self.channels.values()) and not self.adaptive and not self.bend
 
 
 def fields(block: str) -> list[p.ParamField]:
@@ -113,10 +115,10 @@ def parse(text: str, path: str | Path = "<text>") -> ParamSet:
             if not isinstance(table, dict):
                 raise ParamFileError(f"{path}: [global] must be a table")
             out.global_ = {n: check_value("global", n, v, _where(path, "global", n)) for n, v in table.items()}
-        elif key == "adaptive":
+        elif key in ("adaptive", "bend"):
             if not isinstance(table, dict):
-                raise ParamFileError(f"{path}: [adaptive] must be a table")
-            out.adaptive = {n: check_value("adaptive", n, v, _where(path, "adaptive", n)) for n, v in table.items()}
+                raise ParamFileError(f"{path}: [{key}] must be a table")
+            setattr(out, key, {n: check_value(key, n, v, _where(path, key, n)) for n, v in table.items()})
         elif key == "channel":
             if not isinstance(table, dict):
                 raise ParamFileError(f"{path}: [channel.N] must be tables with N in 1..{NUM_CHANNELS}")
@@ -129,7 +131,7 @@ def parse(text: str, path: str | Path = "<text>") -> ParamSet:
                 out.channels[int(ch_key)] = {n: check_value("channel", n, v, _where(path, sec, n)) for n, v in ch_table.items()}
         else:
             raise ParamFileError(f"{path}: unknown section [{shorten(key)}]; allowed: [global], [channel.1] .. "
-                                 f"[channel.{NUM_CHANNELS}], [adaptive]")
+                                 f"[channel.{NUM_CHANNELS}], [adaptive], [bend]")
     return out
 
 
@@ -214,10 +216,12 @@ def check_block(block: str, values: dict[str, Any], base: dict[str, Any], where:
 
 
 def validate(ps: ParamSet, base_global: dict[str, Any], base_channels: dict[int, dict[str, Any]], path: str | Path,
-             base_adaptive: dict[str, Any] | None = None) -> None:
+             base_adaptive: dict[str, Any] | None = None, base_bend: dict[str, Any] | None = None) -> None:
     """Cross-field checks of a whole set against the values it would be merged onto."""
     if ps.adaptive:
         check_block("adaptive", ps.adaptive, base_adaptive or p.param_defaults("adaptive"), f"{path}: [adaptive]")
+    if ps.bend:
+        check_block("bend", ps.bend, base_bend or p.param_defaults("bend"), f"{path}: [bend]")
     if ps.global_:
         check_block("global", ps.global_, base_global, f"{path}: [global]")
     for ch, values in ps.channels.items():
@@ -234,11 +238,14 @@ def push(board: Any, ps: ParamSet, path: str | Path) -> None:
     checks again); fields it does not give keep the board's values."""
     base_global, base_channels = read_board(board)
     base_adaptive = board.get_params("adaptive") if ps.adaptive else None
-    validate(ps, base_global, base_channels, path, base_adaptive)
+    base_bend = board.get_params("bend") if ps.bend else None
+    validate(ps, base_global, base_channels, path, base_adaptive, base_bend)
     if ps.global_:
         board.set_params("global", ps.global_, base=base_global)
     if ps.adaptive:
         board.set_params("adaptive", ps.adaptive, base=base_adaptive)
+    if ps.bend:
+        board.set_params("bend", ps.bend, base=base_bend)
     for ch, values in sorted(ps.channels.items()):
         if values:
             board.set_params("channel", values, channel=ch, base=base_channels[ch])

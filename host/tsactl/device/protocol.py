@@ -524,6 +524,10 @@ def nak_description(nak: Mapping[str, Any]) -> str:
             text += f": {f.name} {PARAM_RULES[f.name]}"
     elif int(nak["block"]) == int(lib.TSA_NAK_BLOCK_ADAPTIVE):
         text += f" ({adaptive_check_text(fld)})"
+    elif int(nak["block"]) == int(lib.TSA_NAK_BLOCK_BEND_LOOP):
+        text += (" (the bending space's IMU loop latched a fault: "
+                 + ("the IMU is off" if fld & int(lib.TSA_BEND_LOOP_FAULT_ABSENT) else "no IMU report within stale_ms")
+                 + "; CLEAR_FAULTS on the arm's channels)")
     elif cmd in ("model_chunk", "model_commit") and fld in MODEL_CHECKS:
         text += f" ({MODEL_CHECKS[fld]})"
     elif cmd == "stream_setpoints" and fld == int(lib.TSA_FIELD_MODEL_STAGED):

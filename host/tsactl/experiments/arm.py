@@ -100,10 +100,28 @@ def run_multi_tsa(session: ArmSession, traj: tj.Trajectory, progress: Any = None
     return session.run(traj, "arm-multi-tsa", progress, move_first=False)
 
 
-def run_open_loop(session: ArmSession, traj: tj.Trajectory, progress: Any = None) -> ArmRecording:
-    """The random bends through the device's bending space from the straight arm."""
+#: the recording's name with the device's IMU loop on (arm-open-loop --imu-loop / --compare)
+IMU_LOOP_RUN = "arm-open-loop-imu-loop"
+
+
+def run_open_loop(session: ArmSession, traj: tj.Trajectory, progress: Any = None,
+                  imu_loop: dict[str, Any] | None = None) -> ArmRecording:
+    """The random bends through the device's bending space from the straight arm; with
+    ``imu_loop`` (the ``bend`` block's values over the board's) the device's IMU loop is on."""
     session.move_to({1: 0.0, 2: 0.0, 3: 0.0}, hold_s=1.0)
-    return session.run(traj, "arm-open-loop", progress)
+    session.set_bend_loop(imu_loop)
+    try:
+        return session.run(traj, IMU_LOOP_RUN if imu_loop is not None else "arm-open-loop", progress)
+    finally:
+        if imu_loop is not None:
+            session.set_bend_loop(None)
+
+
+def run_open_loop_compare(session: ArmSession, traj: tj.Trajectory, progress: Any = None,
+                          imu_loop: dict[str, Any] | None = None) -> tuple[ArmRecording, ArmRecording]:
+    """The same random bends twice in one session: open loop, then with the IMU loop on."""
+    return (run_open_loop(session, traj, progress),
+            run_open_loop(session, traj, progress, imu_loop=imu_loop if imu_loop is not None else {}))
 
 
 def velocity_trajectory(volts: float = 3.6, step_s: float = 9.0, after_s: float = 2.0, channel: int = 1) -> tj.Trajectory:
@@ -368,6 +386,46 @@ def open_loop_summary(rec: ArmRecording) -> ArmResult:
     return ArmResult("arm-open-loop", rows, s, [rec])
 
 
+def open_loop_compare_summary(rec_open: ArmRecording, rec_loop: ArmRecording) -> ArmResult:
+    """The open-loop figures of Fig. 2.13 for the same trajectory without and with the device's
+    IMU loop, beside the dissertation's (open loop only: it suggests the loop, ch. 2.2)."""
+    off, on = open_loop_summary(rec_open).summary, open_loop_summary(rec_loop).summary
+    seed = SEED["open_loop"]
+    s: dict[str, Any] = {"open_loop": off, "imu_loop": on, "dissertation": seed,
+                         "imu_loop_device": rec_loop.meta.get("bend_loop")}
+
+    def pair(key: str, unit: str = "deg") -> str:
+        return f"{_fmt(off.get(key), '')} / {_fmt(on.get(key), unit)}"
+
+    rows = [("mean error in beta, open loop / IMU loop (IMU vs beta_d)", pair("beta_error_deg"), f"{seed['beta_deg']:g} deg"),
+            ("mean error in alpha, open loop / IMU loop", pair("alpha_error_deg"), f"{seed['alpha_deg']:g} deg"),
+            ("  at the end of each hold: beta", pair("beta_error_at_rest_deg"), "-"),
+            ("  at the end of each hold: alpha", pair("alpha_error_at_rest_deg"), "-")]
+    if "true_beta_error_deg" in off and "true_beta_error_deg" in on:
+        for rec, d in ((rec_open, off), (rec_loop, on)):
+            d.update(_true_at_rest(rec))
+        rows += [("  against the true bend: beta", pair("true_beta_error_deg"), "-"),
+                 ("  alpha", pair("true_alpha_error_deg"), "-"),
+                 ("  true, end of each hold: beta", pair("true_beta_error_at_rest_deg"), "-"),
+                 ("  true, end of each hold: alpha", pair("true_alpha_error_at_rest_deg"), "-")]
+    return ArmResult("arm-open-loop", rows, s, [rec_open, rec_loop])
+
+
+def _true_at_rest(rec: ArmRecording) -> dict[str, float | None]:
+    """The plant's true bend and direction against the desired ones at the end of each hold."""
+    bd, ad = rec["desired_bend_deg"], rec["desired_direction_deg"]
+    starts, _ = an.step_times(rec.time_s, bd + 1e3 * ad, min_change=1e-6)
+    tb, ta = rec["true_bend_deg"], rec["true_direction_deg"]
+    end_b = an.hold_values(rec.time_s, tb, starts, HOLD_WINDOW_S)
+    end_a = np.degrees(np.arctan2(an.hold_values(rec.time_s, np.sin(np.radians(ta)), starts, HOLD_WINDOW_S),
+                                  an.hold_values(rec.time_s, np.cos(np.radians(ta)), starts, HOLD_WINDOW_S)))
+    end_bd = an.hold_values(rec.time_s, bd, starts, HOLD_WINDOW_S)
+    end_ad = an.hold_values(rec.time_s, ad, starts, HOLD_WINDOW_S)
+    bent = end_bd >= DIRECTION_MIN_BEND_DEG
+    return {"true_beta_error_at_rest_deg": an.mean_abs_error(end_b, end_bd),
+            "true_alpha_error_at_rest_deg": an.mean_abs_error(end_a[bent], end_ad[bent], angle=True)}
+
+
 def velocity_summary(rec: ArmRecording, channel: int = 1, window_s: float = 151 / 53.9,
                      robot: models.RobotParams = models.TABLE_2_2) -> ArmResult:
     """Fig. 2.10: the bending velocity from the IMU's bend (Savitzky-Golay derivative, 3rd order,
@@ -504,6 +562,13 @@ def plot_result(result: ArmResult, path: Path) -> Path:
         ax[2].set(xlabel="time [s]", ylabel="alpha [deg]")
         ax[3].plot(t, np.abs(an.wrap_deg(rec["imu_direction_deg"] - ref_a)), lw=0.6)
         ax[3].set(xlabel="time [s]", ylabel="|error| in alpha [deg]")
+        if len(result.recordings) > 1:  # --compare: the same trajectory with the IMU loop on
+            lp = result.recordings[1]
+            for k, (col, ref) in enumerate((("imu_bend_deg", "desired_bend_deg"),
+                                            ("imu_direction_deg", "desired_direction_deg"))):
+                err = np.abs(an.wrap_deg(lp[col] - lp[ref])) if k else np.abs(lp[col] - lp[ref])
+                ax[1 + 2 * k].plot(lp.time_s, err, lw=0.6, label="IMU loop on")
+                ax[1 + 2 * k].lines[0].set_label("open loop")
     elif name == "arm-velocity":
         _, br = an.savgol_rate(t, np.radians(rec["imu_bend_deg"]))
         ax[0].plot(t, np.degrees(br), label="IMU (Savitzky-Golay)")

@@ -167,6 +167,7 @@ class ArmSession:
         self._clock_offset_s: float | None = None
         self.run_underruns: list[tuple[str, int]] = []
         self.move_underruns = 0
+        self.bend_loop_values: dict[str, Any] | None = None
         self._wait(0.3)  # the IMU's first reports (it asks for them once enabled)
 
     # ---- time ------------------------------------------------------------------------
@@ -175,6 +176,12 @@ class ArmSession:
             self.sim.wait_sim_time(seconds)
         else:
             time.sleep(seconds)
+
+    def set_bend_loop(self, values: dict[str, Any] | None) -> None:
+        """The bending space's IMU loop (parameter block ``bend``, firmware/include/bend_loop.h) on
+        with ``values`` over the board's block, or off (None)."""
+        self.board.set_params("bend", {**(values or {}), "enabled": 1 if values is not None else 0})
+        self.bend_loop_values = None if values is None else self.board.get_params("bend")
 
     def underran(self) -> list[tuple[str, int]]:
         return [(name, n) for name, n in self.run_underruns if n > 0]
@@ -237,6 +244,7 @@ class ArmSession:
                 self._wait(settle_s)
         finally:
             tlm = recorder.stop()
+            loop_state = self.board.bend_loop() if traj.space == BEND_SPACE and self.bend_loop_values else None
             if traj.space == BEND_SPACE:
                 self._leave_bend_space()
             elif switched:
@@ -271,6 +279,11 @@ class ArmSession:
                 "channel_params": self.channel_params, "telemetry_tick_gaps": board.tlm.tick_gaps,
                 "firmware_build_id": board.hello.get("build_id"), "fsr_source": "telemetry",
                 "status": "interrupted" if result.interrupted else "complete"}
+        if loop_state is not None:
+            meta["bend_loop"] = {"params": self.bend_loop_values, "state": int(loop_state["state"]),
+                                 "updates": int(loop_state["updates"]),
+                                 "correction_deg": [v / 100.0 for v in loop_state["correction_centideg"]],
+                                 "error_deg": [v / 100.0 for v in loop_state["error_centideg"]]}
         self.run_underruns.append((name, int(result.underruns)))
         rec = ArmRecording(name, cols, meta)
         if result.interrupted:

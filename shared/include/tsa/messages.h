@@ -22,7 +22,7 @@
 extern "C" {
 #endif
 
-#define TSA_PROTOCOL_VERSION 12 /* what changed in each version: docs/protocol.md "Versions" */
+#define TSA_PROTOCOL_VERSION 13 /* what changed in each version: docs/protocol.md "Versions" */
 #define TSA_NUM_CHANNELS 4
 #define TSA_STREAM_MAX_TICKS 5   /* setpoint rows per STREAM_SETPOINTS frame */
 /* The setpoint ring holds 8-byte slots. A row takes one ("narrow": per channel the change in
@@ -77,6 +77,7 @@ extern "C" {
     X(STREAM_COUNTS,    stream_counts,    0x12, PAYLOAD, EFFECT,  ACK)    /* STREAM_SETPOINTS in encoder counts, 10 rows */ \
     X(FLUSH_SETPOINTS,  flush_setpoints,  0x13, EMPTY,   EFFECT,  ACK)    /* empty the ring; streaming channels hold where they are */ \
     X(GET_ADAPTIVE,     get_adaptive,     0x14, EMPTY,   QUERY,   ADAPTIVE) /* the adaptive space: estimates, state, tick cost */ \
+    X(GET_BEND_LOOP,    get_bend_loop,    0x15, EMPTY,   QUERY,   BEND_LOOP) /* the bending space's IMU loop: state, correction */ \
     X(ACK,              ack,              0x80, PAYLOAD, REPLY,   NONE)   \
     X(NAK,              nak,              0x81, PAYLOAD, REPLY,   NONE)   \
     X(HELLO,            hello,            0x82, PAYLOAD, REPLY,   NONE)   \
@@ -86,7 +87,8 @@ extern "C" {
     X(DIAG,             diag,             0x86, PAYLOAD, REPLY,   NONE)   \
     X(BOOT,             boot,             0x87, PAYLOAD, EVENT,   NONE)   /* once after every reset; hello layout */ \
     X(MODELS,           models,           0x88, PAYLOAD, REPLY,   NONE)   \
-    X(ADAPTIVE,         adaptive,         0x89, PAYLOAD, REPLY,   NONE)
+    X(ADAPTIVE,         adaptive,         0x89, PAYLOAD, REPLY,   NONE)   \
+    X(BEND_LOOP,        bend_loop,        0x8A, PAYLOAD, REPLY,   NONE)
 /* STREAM_SETPOINTS and STREAM_COUNTS append their rows when first_row is the device's next row;
  * a frame whose rows were all appended already is acknowledged again; a gap: NAK TSA_ERR_SEQUENCE
  * naming next_row. */
@@ -258,6 +260,17 @@ const char *tsa_model_check_text(uint8_t check);
 #define TSA_ADAPTIVE_CHECK_MEMORY 8        /* a TCS model holds the memory the adaptive state borrows */
 #define TSA_NAK_BLOCK_ADAPTIVE 0xFD
 const char *tsa_adaptive_check_text(uint8_t check);
+/* The bending space's outer loop on the IMU (firmware/include/bend_loop.h, parameter block
+ * TSA_PARAM_BLOCK_BEND): tsa_msg_bend_loop_t.state bits, and the field of the NAK (error STATE,
+ * block TSA_NAK_BLOCK_BEND_LOOP) refusing a bending setpoint while a fault is latched. */
+#define TSA_BEND_LOOP_ENABLED 0x01      /* the block's enabled is 1 */
+#define TSA_BEND_LOOP_ACTIVE 0x02       /* it runs: channels 0-2 in the bend space and driving */
+#define TSA_BEND_LOOP_INTEGRATING 0x04  /* the last report was integrated (the motors had arrived) */
+#define TSA_BEND_LOOP_SATURATED 0x08    /* the correction is at limit_deg or the target at beta = pi/3 */
+#define TSA_BEND_LOOP_FAULT_STALE 0x10  /* latched: no IMU report for stale_ms while the loop ran */
+#define TSA_BEND_LOOP_FAULT_ABSENT 0x20 /* latched: the loop ran with the IMU off (TSA_SENSOR_IMU clear) */
+#define TSA_BEND_LOOP_FAULTS (TSA_BEND_LOOP_FAULT_STALE | TSA_BEND_LOOP_FAULT_ABSENT)
+#define TSA_NAK_BLOCK_BEND_LOOP 0xFC
 /* tsa_msg_adaptive_t.state */
 #define TSA_ADAPTIVE_IDLE 0      /* no desired length yet (or cleared): the channel holds its turns */
 #define TSA_ADAPTIVE_RUNNING 1
@@ -487,6 +500,16 @@ typedef struct {
     float err_mean_m;          /* mean |X - Xd| (length sensor) over the running ticks since the last GET_ADAPTIVE */
     float err_max_m;           /* the largest (NaN: no running tick) */
 } tsa_msg_adaptive_t;
+
+/* GET_BEND_LOOP: the bending space's IMU loop (firmware/src/bend_loop.cpp). The correction is the
+ * bend-plane vector added to the desired beta_d (cos alpha_d, sin alpha_d), 0.01 deg. */
+typedef struct {
+    int16_t correction_centideg[2]; /* x, y of the correction applied now (integral + proportional) */
+    int16_t error_centideg[2];      /* x, y of the last desired minus measured bend */
+    uint16_t updates;               /* IMU reports the loop used (wrapping) */
+    uint8_t state;                  /* TSA_BEND_LOOP_* bits */
+    uint8_t reserved;
+} tsa_msg_bend_loop_t;
 
 typedef struct {
     uint32_t tick;

@@ -23,7 +23,8 @@ extern "C" {
 #define TSA_PARAM_BLOCK_GLOBAL 0
 #define TSA_PARAM_BLOCK_CHANNEL 1
 #define TSA_PARAM_BLOCK_ADAPTIVE 2 /* one per board (channel 0): the adaptive space's controller */
-#define TSA_PARAM_NUM_BLOCKS 3
+#define TSA_PARAM_BLOCK_BEND 3     /* one per board (channel 0): the bending space's outer loop on the IMU */
+#define TSA_PARAM_NUM_BLOCKS 4
 
 /* Field types. */
 #define TSA_PARAM_T_F32 0
@@ -162,6 +163,21 @@ typedef struct {
     uint8_t hx711_pulses;   /* 25: channel A gain 128, 26: B gain 32, 27: A gain 64 */
 } tsa_params_adaptive_t;
 
+/* The bending space's outer loop on the IMU (TSA_PARAM_BLOCK_BEND, channel 0; host-side file
+ * section [bend], not in the EEPROM image; firmware/include/bend_loop.h, docs/manipulator.md).
+ * Off by default. On each new IMU report it integrates the bend error (desired minus measured,
+ * as the bend-plane vector beta (cos alpha, sin alpha)) into a correction of the bending target,
+ * |correction| <= limit_deg, and recomputes the three motor targets through the inverse model. */
+typedef struct {
+    float ki_per_s;   /* integral gain: correction rate per unit of bend error, 1/s */
+    float kp;         /* proportional gain on the bend error (added to the integral, same limit) */
+    float limit_deg;  /* largest correction (length of the bend-plane vector), deg */
+    float settle_rev; /* integrate only while each arm motor is within this of its target (0: always) */
+    uint16_t stale_ms; /* loop on and no IMU report this long: latched fault (CLEAR_FAULTS clears it) */
+    uint8_t enabled;  /* 1: the loop runs while channels 0-2 are in TSA_SPACE_BEND */
+    uint8_t reserved;
+} tsa_params_bend_t;
+
 /* One field of a block. */
 typedef struct {
     const char *name;  /* C field name (NULL on the AVR) */
@@ -182,6 +198,7 @@ tsa_status_t tsa_params_field_get(uint8_t block, uint8_t index, tsa_param_field_
 tsa_status_t tsa_params_global_default(tsa_params_global_t *p);
 tsa_status_t tsa_params_channel_default(tsa_params_channel_t *p);
 tsa_status_t tsa_params_adaptive_default(tsa_params_adaptive_t *p);
+tsa_status_t tsa_params_bend_default(tsa_params_bend_t *p);
 
 /* A cross-field rule: the field a TSA_ERR_PARAM names, and what it must satisfy. */
 typedef struct {

@@ -1,0 +1,268 @@
+#include "bend_loop.h"
+
+#include <math.h>
+#include <string.h>
+#include <util/atomic.h>
+
+#include "bend_space.h"
+#include "commands.h"
+#include "control_internal.h"
+#include "hostlink.h"
+#include "tsa/manipulator.h"
+
+namespace bend_loop {
+
+int32_t offset_counts[3];
+
+namespace {
+
+const float CENTIDEG_TO_RAD = (float)(M_PI / 18000.0);
+const float RAD_TO_CENTIDEG = (float)(18000.0 / M_PI);
+const float DEG_TO_RAD = (float)(M_PI / 180.0);
+
+// Flag bits beside the TSA_BEND_LOOP_* state bits (the fault bits are latched in `faults`).
+const uint8_t ARMED = 0x80;  // a bending setpoint drives the arm since the last reset
+
+tsa_params_bend_t prm;
+float integral[2];        // rad, bend-plane x, y
+uint32_t last_tick;       // sample tick of the last report used (or of arming: the stale clock)
+int16_t shown[4];         // correction x, y and error x, y, 0.01 deg (GET_BEND_LOOP)
+uint16_t updates;
+uint8_t flags;            // TSA_BEND_LOOP_ACTIVE | INTEGRATING | SATURATED, ARMED
+uint8_t faults;           // TSA_BEND_LOOP_FAULT_* latched
+
+#if TSA_FW_IMU
+int16_t centideg(float rad)
+{
+    float v = rad * RAD_TO_CENTIDEG;
+    return (int16_t)lrintf(v > 32000.0f ? 32000.0f : (v < -32000.0f ? -32000.0f : v));
+}
+
+#endif
+
+// The correction into the held targets, then zero (the arm stays where it is).
+void fold()
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        for (uint8_t c = 0; c < 3; ++c) {
+            control::internal::state[c].hold += offset_counts[c];
+            offset_counts[c] = 0;
+        }
+    }
+    integral[0] = integral[1] = 0.0f;
+    memset(shown, 0, sizeof(shown));
+    flags = (uint8_t)(flags & ARMED);
+}
+
+#if TSA_FW_IMU
+
+void latch(uint8_t fault)
+{
+    fold();
+    control::flush_setpoints();  // streaming channels hold where they are
+    faults |= fault;
+    flags = 0;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        for (uint8_t c = 0; c < 3; ++c) {
+            control::internal::state[c].faults |= TSA_FAULT_MODEL;
+        }
+    }
+}
+
+// The arm's three channels in the bend space, driving, no latched fault.
+bool arm_runs()
+{
+    for (uint8_t c = 0; c < 3; ++c) {
+        if (commands::params_channel[c].setpoint_space != TSA_SPACE_BEND) {
+            return false;
+        }
+        const control::internal::ChannelState &s = control::internal::state[c];
+        if ((s.faults & TSA_FAULTS_LATCHED) || s.drive != TSA_DRIVE_RUNNING) {
+            return false;
+        }
+    }
+    return true;
+}
+
+void update(const imu::Angles &a, uint32_t dt_ticks)
+{
+    const tsa_params_channel_t *ch = commands::params_channel;
+    int32_t hold[3], pos[3];
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        for (uint8_t c = 0; c < 3; ++c) {
+            hold[c] = control::internal::state[c].hold;
+            pos[c] = control::internal::state[c].position - offset_counts[c];
+        }
+    }
+    // The desired bend: the forward model of the open-loop targets (channel 0's string, as to_turns).
+    tsa_manip_params_t p;
+    p.tsa.L0_m = ch[0].tsa_L0_m;
+    p.tsa.r0_m = ch[0].tsa_r0_m;
+    p.tsa.variable_radius = ch[0].tsa_variable_radius;
+    p.X0_m = TSA_ROBOT_X0_M;
+    p.delta_m = TSA_ROBOT_DELTA_M;
+    p.R_m = TSA_ROBOT_ARM_R_M;
+    float theta[3];
+    bool settled = true;
+    for (uint8_t c = 0; c < 3; ++c) {
+        const control::ChannelGains &g = control::internal::gains[c];
+        theta[c] = (float)hold[c] * g.inv_cpr * (float)(2.0 * M_PI);
+        float gap = fabsf((float)(pos[c] - hold[c]) * g.inv_cpr);
+        if (prm.settle_rev > 0.0f && gap > prm.settle_rev) {
+            settled = false;
+        }
+    }
+    float alpha_d = 0.0f, beta_d = 0.0f, c_res = 0.0f;
+    int16_t bend = 0, direction = 0;
+    if (tsa_manip_forward3(&p, theta, &alpha_d, &c_res, &beta_d) != TSA_OK || !imu::tip(a, &bend, &direction)) {
+        return;  // no model bend (a target outside the model): the correction stays
+    }
+    float beta_m = (float)bend * CENTIDEG_TO_RAD, alpha_m = (float)direction * CENTIDEG_TO_RAD;
+    float dx = beta_d * cosf(alpha_d), dy = beta_d * sinf(alpha_d);
+    float ex = dx - beta_m * cosf(alpha_m), ey = dy - beta_m * sinf(alpha_m);
+    float limit = prm.limit_deg * DEG_TO_RAD;
+    float step = prm.ki_per_s * (float)dt_ticks * (float)commands::params_global.tick_period_us * 1e-6f;
+    float ix = integral[0], iy = integral[1];
+    if (settled) {
+        ix += step * ex;
+        iy += step * ey;
+        float n = sqrtf(ix * ix + iy * iy);
+        if (n > limit) {
+            ix *= limit / n;
+            iy *= limit / n;
+        }
+    }
+    float ux = ix + prm.kp * ex, uy = iy + prm.kp * ey;
+    float un = sqrtf(ux * ux + uy * uy);
+    bool saturated = un >= limit;
+    if (un > limit) {
+        ux *= limit / un;
+        uy *= limit / un;
+    }
+    float tx = dx + ux, ty = dy + uy;
+    float turns[3];
+    bool clamped = false;
+    if (bend::to_turns(ch, sqrtf(tx * tx + ty * ty), atan2f(ty, tx), turns, &clamped) != TSA_OK) {
+        return;
+    }
+    if (clamped) {
+        saturated = true;  // beyond pi/3: this step's integration is not kept (no wind-up)
+    } else {
+        integral[0] = ix;
+        integral[1] = iy;
+    }
+    int32_t offset[3];
+    for (uint8_t c = 0; c < 3; ++c) {
+        const control::ChannelGains &g = control::internal::gains[c];
+        int32_t t = lrintf(turns[c] * g.cpr);
+        t = t > g.limit_max_counts ? g.limit_max_counts : (t < g.limit_min_counts ? g.limit_min_counts : t);
+        offset[c] = t - hold[c];
+    }
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { memcpy(offset_counts, offset, sizeof(offset_counts)); }
+    shown[0] = centideg(ux);
+    shown[1] = centideg(uy);
+    shown[2] = centideg(ex);
+    shown[3] = centideg(ey);
+    updates++;
+    flags = (uint8_t)((flags & ARMED) | TSA_BEND_LOOP_ACTIVE | (settled ? TSA_BEND_LOOP_INTEGRATING : 0) |
+                      (saturated ? TSA_BEND_LOOP_SATURATED : 0));
+}
+#endif
+
+}  // namespace
+
+void apply(const tsa_params_bend_t &p)
+{
+    fold();
+    flags = 0;
+    prm = p;
+}
+
+const tsa_params_bend_t &params() { return prm; }
+
+void on_bend_command(bool stream)
+{
+    if (stream && control::internal::state[0].mode != TSA_SP_MODE_STREAM) {
+        fold();  // a new stream starts from the open-loop targets
+    }
+    if (!(flags & ARMED)) {
+        flags |= ARMED;
+        last_tick = control::tick_count();  // the stale clock starts now
+    }
+}
+
+uint8_t latched() { return faults; }
+
+void reset()
+{
+    fold();
+    flags = 0;
+}
+
+void clear_faults(uint8_t mask, uint8_t keep)
+{
+    if (mask & FW_BEND_MASK) {
+        reset();
+        if (keep == 0) {
+            faults = 0;
+        }
+    }
+}
+
+void poll()
+{
+#if TSA_FW_IMU
+    if (!prm.enabled || faults) {
+        return;
+    }
+    if (!(flags & ARMED) || !arm_runs()) {
+        if (flags) {
+            reset();  // left the space, stopped, or not yet driven by a bending setpoint
+        }
+        return;
+    }
+    imu::Angles a;
+    imu::angles(&a);
+    uint32_t now = control::tick_count();
+    if (!(a.state & TSA_IMU_ENABLED)) {
+        latch(TSA_BEND_LOOP_FAULT_ABSENT);
+        return;
+    }
+    int32_t fresh = (int32_t)(a.sample_tick - last_tick);
+    if (a.valid && fresh > 0) {
+        uint32_t stale_ticks = (uint32_t)prm.stale_ms * 1000u / commands::params_global.tick_period_us;
+        update(a, (uint32_t)fresh > stale_ticks ? stale_ticks : (uint32_t)fresh);
+        last_tick = a.sample_tick;
+        return;
+    }
+    if ((uint32_t)(now - last_tick) * commands::params_global.tick_period_us > (uint32_t)prm.stale_ms * 1000u) {
+        latch(TSA_BEND_LOOP_FAULT_STALE);
+    }
+#endif
+}
+
+void report(tsa_msg_bend_loop_t *out)
+{
+    memset(out, 0, sizeof(*out));
+    out->correction_centideg[0] = shown[0];
+    out->correction_centideg[1] = shown[1];
+    out->error_centideg[0] = shown[2];
+    out->error_centideg[1] = shown[3];
+    out->updates = updates;
+    out->state = (uint8_t)((flags & ~ARMED) | faults | (prm.enabled ? TSA_BEND_LOOP_ENABLED : 0));
+}
+
+}  // namespace bend_loop
+
+namespace commands {
+
+void cmd_get_bend_loop(const Payload &)
+{
+    bend_loop::report(&hostlink::out.bend_loop);
+    hostlink::reply(TSA_MSG_ID_BEND_LOOP, &hostlink::out.bend_loop, sizeof(hostlink::out.bend_loop));
+}
+
+}  // namespace commands
