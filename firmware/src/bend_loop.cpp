@@ -28,6 +28,7 @@ float integral[2];        // rad, bend-plane x, y
 uint32_t last_tick;       // sample tick of the last report used (or of arming: the stale clock)
 int16_t shown[4];         // correction x, y and error x, y, 0.01 deg (GET_BEND_LOOP)
 uint16_t updates;
+uint16_t settled_ticks;   // ticks the motors have been within settle_rev of their targets (saturating)
 uint8_t flags;            // TSA_BEND_LOOP_ACTIVE | INTEGRATING | SATURATED, ARMED
 uint8_t faults;           // TSA_BEND_LOOP_FAULT_* latched
 
@@ -51,6 +52,7 @@ void fold()
         }
     }
     integral[0] = integral[1] = 0.0f;
+    settled_ticks = 0;
     memset(shown, 0, sizeof(shown));
     flags = (uint8_t)(flags & ARMED);
 }
@@ -106,15 +108,23 @@ void update(const imu::Angles &a, uint32_t dt_ticks)
     p.delta_m = TSA_ROBOT_DELTA_M;
     p.R_m = TSA_ROBOT_ARM_R_M;
     float theta[3];
-    bool settled = true;
+    bool arrived = true;
     for (uint8_t c = 0; c < 3; ++c) {
         const control::ChannelGains &g = control::internal::gains[c];
         theta[c] = (float)hold[c] * g.inv_cpr * (float)(2.0 * M_PI);
         float gap = fabsf((float)(pos[c] - hold[c]) * g.inv_cpr);
         if (prm.settle_rev > 0.0f && gap > prm.settle_rev) {
-            settled = false;
+            arrived = false;
         }
     }
+    uint32_t period_us = commands::params_global.tick_period_us;
+    if (!arrived) {
+        settled_ticks = 0;  // travelling to a new target: it starts from the open loop
+        integral[0] = integral[1] = 0.0f;
+    } else if (settled_ticks < 0xFFFFu - dt_ticks) {
+        settled_ticks = (uint16_t)(settled_ticks + dt_ticks);
+    }
+    bool settled = arrived && (uint32_t)settled_ticks * period_us >= (uint32_t)prm.settle_ms * 1000u;
     float alpha_d = 0.0f, beta_d = 0.0f, c_res = 0.0f;
     int16_t bend = 0, direction = 0;
     if (tsa_manip_forward3(&p, theta, &alpha_d, &c_res, &beta_d) != TSA_OK || !imu::tip(a, &bend, &direction)) {
@@ -124,7 +134,7 @@ void update(const imu::Angles &a, uint32_t dt_ticks)
     float dx = beta_d * cosf(alpha_d), dy = beta_d * sinf(alpha_d);
     float ex = dx - beta_m * cosf(alpha_m), ey = dy - beta_m * sinf(alpha_m);
     float limit = prm.limit_deg * DEG_TO_RAD;
-    float step = prm.ki_per_s * (float)dt_ticks * (float)commands::params_global.tick_period_us * 1e-6f;
+    float step = prm.ki_per_s * (float)dt_ticks * (float)period_us * 1e-6f;
     float ix = integral[0], iy = integral[1];
     if (settled) {
         ix += step * ex;
@@ -142,25 +152,32 @@ void update(const imu::Angles &a, uint32_t dt_ticks)
         ux *= limit / un;
         uy *= limit / un;
     }
-    float tx = dx + ux, ty = dy + uy;
-    float turns[3];
-    bool clamped = false;
-    if (bend::to_turns(ch, sqrtf(tx * tx + ty * ty), atan2f(ty, tx), turns, &clamped) != TSA_OK) {
-        return;
+    // The targets move by the inverse's change from the desired to the corrected bend: no
+    // correction leaves them exactly as the open loop set them (the inverse is not continuous
+    // at the straight arm, so its round trip through the forward model is not the identity there).
+    int32_t offset[3] = {0, 0, 0};
+    if (ux != 0.0f || uy != 0.0f) {
+        float tx = dx + ux, ty = dy + uy;
+        float base[3], turns[3];
+        bool base_clamped = false, clamped = false;
+        if (bend::to_turns(ch, beta_d, alpha_d, base, &base_clamped) != TSA_OK ||
+            bend::to_turns(ch, sqrtf(tx * tx + ty * ty), atan2f(ty, tx), turns, &clamped) != TSA_OK) {
+            return;
+        }
+        if (clamped) {
+            saturated = true;  // beyond pi/3: this step's integration is not kept (no wind-up)
+            ix = integral[0];
+            iy = integral[1];
+        }
+        for (uint8_t c = 0; c < 3; ++c) {
+            const control::ChannelGains &g = control::internal::gains[c];
+            int32_t t = hold[c] + lrintf((turns[c] - base[c]) * g.cpr);
+            t = t > g.limit_max_counts ? g.limit_max_counts : (t < g.limit_min_counts ? g.limit_min_counts : t);
+            offset[c] = t - hold[c];
+        }
     }
-    if (clamped) {
-        saturated = true;  // beyond pi/3: this step's integration is not kept (no wind-up)
-    } else {
-        integral[0] = ix;
-        integral[1] = iy;
-    }
-    int32_t offset[3];
-    for (uint8_t c = 0; c < 3; ++c) {
-        const control::ChannelGains &g = control::internal::gains[c];
-        int32_t t = lrintf(turns[c] * g.cpr);
-        t = t > g.limit_max_counts ? g.limit_max_counts : (t < g.limit_min_counts ? g.limit_min_counts : t);
-        offset[c] = t - hold[c];
-    }
+    integral[0] = ix;
+    integral[1] = iy;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { memcpy(offset_counts, offset, sizeof(offset_counts)); }
     shown[0] = centideg(ux);
     shown[1] = centideg(uy);

@@ -24,7 +24,7 @@ _Static_assert(sizeof(tsa_params_global_t) <= TSA_PARAM_MAX_BYTES, "global block
 _Static_assert(offsetof(tsa_params_channel_t, setpoint_space) == 40, "channel block: setpoint_space");
 _Static_assert(sizeof(tsa_params_adaptive_t) == 56, "adaptive block layout");
 _Static_assert(sizeof(tsa_params_adaptive_t) <= TSA_PARAM_MAX_BYTES, "adaptive block fits SET_PARAMS");
-_Static_assert(sizeof(tsa_params_bend_t) == 20, "bend block layout");
+_Static_assert(sizeof(tsa_params_bend_t) == 24, "bend block layout");
 _Static_assert(TSA_RIG_SPS_RANGE_MM == 225, "sps_v_at_225mm is the output at the sensor's full stroke");
 
 #define FIELD(type_, member, ctype, lo, hi, unit)                                                    \
@@ -107,6 +107,7 @@ static const tsa_param_field_t BEND_FIELDS[] TSA_ROM = {
     FIELD(tsa_params_bend_t, limit_deg, TSA_PARAM_T_F32, 0.0f, 30.0f, "deg"),
     FIELD(tsa_params_bend_t, settle_rev, TSA_PARAM_T_F32, 0.0f, 20.0f, "rev"),
     FIELD(tsa_params_bend_t, stale_ms, TSA_PARAM_T_U16, 20, 2000, "ms"),
+    FIELD(tsa_params_bend_t, settle_ms, TSA_PARAM_T_U16, 0, 10000, "ms"),
     FIELD(tsa_params_bend_t, enabled, TSA_PARAM_T_U8, 0, 1, ""),
 };
 
@@ -303,6 +304,7 @@ tsa_status_t tsa_params_bend_default(tsa_params_bend_t *p)
     p->settle_rev = 0.5f;
     p->stale_ms = 500; /* the driver's own silence limit (TSA_IMU_FAULT_SILENT): a host filling the ring
                         * keeps the main loop busy converting rows and delays the reports by ~0.1 s */
+    p->settle_ms = 1500; /* the plant's lightly damped bend rings ~2.6 s after a step (ch. 2.2) */
     p->enabled = 0;
     return TSA_OK;
 }

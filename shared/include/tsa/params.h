@@ -172,10 +172,12 @@ typedef struct {
     float ki_per_s;   /* integral gain: correction rate per unit of bend error, 1/s */
     float kp;         /* proportional gain on the bend error (added to the integral, same limit) */
     float limit_deg;  /* largest correction (length of the bend-plane vector), deg */
-    float settle_rev; /* integrate only while each arm motor is within this of its target (0: always) */
+    float settle_rev; /* the motors have arrived: each within this of its target (0: always) */
     uint16_t stale_ms; /* loop on and no IMU report this long: latched fault (CLEAR_FAULTS clears it) */
+    uint16_t settle_ms; /* integrate once the motors have been arrived this long (the arm's ringing);
+                         * leaving the band (a new target) zeroes the integral */
     uint8_t enabled;  /* 1: the loop runs while channels 0-2 are in TSA_SPACE_BEND */
-    uint8_t reserved;
+    uint8_t reserved[3];
 } tsa_params_bend_t;
 
 /* One field of a block. */
