@@ -270,3 +270,37 @@ def test_an_interrupted_run_keeps_what_it_recorded_and_holds() -> None:
     np.testing.assert_array_equal(later, held)
     np.testing.assert_allclose(measured, held, atol=0.1)
     assert not np.allclose(held[[0, 2]], 3.0, atol=0.2)  # stopped mid-run, not at the start
+
+
+def test_cli_open_loop_compare_runs_the_same_trajectory_with_the_imu_loop(tmp_path: Path) -> None:
+    """--compare: the trajectory open loop, then with the device's IMU loop on ([bend] of
+    --loop-params); both logs, the two summaries, the loop's state from the device; the loop's
+    targets differ from the open loop's inverse by its bounded correction only."""
+    require_sim()
+    from tsactl.cli import main
+
+    params = tmp_path / "loop.toml"
+    params.write_text("[bend]\nki_per_s = 2.0\nlimit_deg = 5.0\nsettle_ms = 500\n")
+    out = tmp_path / "cmp"
+    res = CliRunner().invoke(main, ["experiment", "arm-open-loop", "--sim", "--count", "2", "--hold-s", "4",
+                                    "--compare", "--loop-params", str(params), "--imu-noise-deg", "0",
+                                    "--out", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    assert "open loop / IMU loop" in res.output and "2.21 deg" in res.output
+    summary = json.loads((out / "arm-open-loop.json").read_text())
+    assert set(summary) >= {"open_loop", "imu_loop", "imu_loop_device"}
+    device = summary["imu_loop_device"]
+    assert device["params"]["limit_deg"] == 5.0 and device["params"]["enabled"] == 1
+    assert device["updates"] > 100 and math.hypot(*device["correction_deg"]) <= 5.0 + 0.02
+    open_rec = ArmRecording.read(out / "arm-open-loop.csv")
+    loop_rec = ArmRecording.read(out / f"{arm.IMU_LOOP_RUN}.csv")
+    for rec in (open_rec, loop_rec):
+        check_measurement(rec)
+    np.testing.assert_array_equal(open_rec["desired_bend_deg"][:100], loop_rec["desired_bend_deg"][:100])
+    want = models.three_tsa_inverse(np.radians(loop_rec["desired_bend_deg"]),
+                                    np.radians(loop_rec["desired_direction_deg"]))
+    sp = np.column_stack([loop_rec[f"ch{c}_setpoint_turns"] for c in ARM_CHANNELS])
+    moved = np.abs(sp - want).max(axis=1)
+    assert 2 * ONE_COUNT < np.quantile(moved, 0.99) < 2.5  # corrected, by a few degrees' worth of turns
+    for run in ("open_loop", "imu_loop"):
+        assert summary[run]["true_beta_error_at_rest_deg"] is not None

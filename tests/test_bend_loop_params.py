@@ -1,0 +1,33 @@
+"""The bending space's IMU loop block (tsa_params_bend_t, block "bend") on the host: its defaults
+(off), the [bend] section of parameter files with the descriptor table's ranges and the rule
+text, and the text of the device's refusal while its fault is latched."""
+
+from __future__ import annotations
+
+import pytest
+
+from tsactl.device import paramfile
+from tsactl.device import protocol as p
+
+
+def test_defaults_are_off_with_a_bounded_correction() -> None:
+    d = p.param_defaults("bend")
+    assert d["enabled"] == 0 and 0.0 < d["limit_deg"] <= 30.0 and d["ki_per_s"] > 0.0
+    assert p.validate_params("bend", p.pack_params("bend", {})).ok
+
+
+def test_bend_section_is_read_and_checked() -> None:
+    ps = paramfile.parse("[bend]\nenabled = 1\nki_per_s = 0.5\nlimit_deg = 4.0\n")
+    assert ps.bend == {"enabled": 1, "ki_per_s": 0.5, "limit_deg": 4.0} and not ps.is_empty()
+    with pytest.raises(paramfile.ParamFileError, match="ki_per_s"):
+        paramfile.parse("[bend]\nki_per_s = 50.0\n")
+    bad = paramfile.parse("[bend]\nenabled = 1\nlimit_deg = 0.0\n")
+    with pytest.raises(paramfile.ParamFileError, match="a loop allowed no correction corrects nothing"):
+        paramfile.validate(bad, {}, {}, "f.toml", base_bend=p.param_defaults("bend"))
+
+
+def test_latched_fault_refusal_is_explained() -> None:
+    nak = {"cmd_type": p.msg_id("set_setpoint"), "error": int(p.lib.TSA_ERR_STATE),
+           "field": int(p.lib.TSA_BEND_LOOP_FAULT_STALE), "block": int(p.lib.TSA_NAK_BLOCK_BEND_LOOP)}
+    text = p.nak_description(nak)
+    assert "IMU loop" in text and "stale_ms" in text and "CLEAR_FAULTS" in text
