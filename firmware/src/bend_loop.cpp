@@ -88,10 +88,13 @@ bool arm_runs()
     return true;
 }
 
-void update(const imu::Angles &a, uint32_t dt_ticks)
+// The open-loop targets, whether every arm motor is within settle_rev of its corrected target,
+// and the forward model's bend of the targets (channel 0's string, as to_turns). A function of
+// its own (as offsets_for) so that its frame is gone before the inverse's: the stack margin.
+__attribute__((noinline)) bool desired_bend(int32_t hold[3], bool *arrived, float *beta_d, float *alpha_d)
 {
     const tsa_params_channel_t *ch = commands::params_channel;
-    int32_t hold[3], pos[3];
+    int32_t pos[3];
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         for (uint8_t c = 0; c < 3; ++c) {
@@ -99,7 +102,6 @@ void update(const imu::Angles &a, uint32_t dt_ticks)
             pos[c] = control::internal::state[c].position - offset_counts[c];
         }
     }
-    // The desired bend: the forward model of the open-loop targets (channel 0's string, as to_turns).
     tsa_manip_params_t p;
     p.tsa.L0_m = ch[0].tsa_L0_m;
     p.tsa.r0_m = ch[0].tsa_r0_m;
@@ -108,14 +110,49 @@ void update(const imu::Angles &a, uint32_t dt_ticks)
     p.delta_m = TSA_ROBOT_DELTA_M;
     p.R_m = TSA_ROBOT_ARM_R_M;
     float theta[3];
-    bool arrived = true;
+    *arrived = true;
     for (uint8_t c = 0; c < 3; ++c) {
         const control::ChannelGains &g = control::internal::gains[c];
         theta[c] = (float)hold[c] * g.inv_cpr * (float)(2.0 * M_PI);
-        float gap = fabsf((float)(pos[c] - hold[c]) * g.inv_cpr);
-        if (prm.settle_rev > 0.0f && gap > prm.settle_rev) {
-            arrived = false;
+        if (prm.settle_rev > 0.0f && fabsf((float)(pos[c] - hold[c]) * g.inv_cpr) > prm.settle_rev) {
+            *arrived = false;
         }
+    }
+    float c_res;
+    return tsa_manip_forward3(&p, theta, alpha_d, &c_res, beta_d) == TSA_OK;
+}
+
+// The counts to add to the held targets for the bend moving from (beta_d, alpha_d) to the
+// bend-plane point (tx, ty): the inverse's change between the two, so that no correction leaves
+// the targets exactly as the open loop set them (the inverse is not continuous at the straight
+// arm: its round trip through the forward model is not the identity there); the corrected
+// targets within the soft limits. *clamped: the corrected bend was beyond pi/3.
+__attribute__((noinline)) bool offsets_for(const int32_t hold[3], float beta_d, float alpha_d, float tx, float ty,
+                                           int32_t offset[3], bool *clamped)
+{
+    float base[3], turns[3];
+    bool base_clamped = false;
+    if (bend::to_turns(commands::params_channel, beta_d, alpha_d, base, &base_clamped) != TSA_OK ||
+        bend::to_turns(commands::params_channel, sqrtf(tx * tx + ty * ty), atan2f(ty, tx), turns, clamped) != TSA_OK) {
+        return false;
+    }
+    for (uint8_t c = 0; c < 3; ++c) {
+        const control::ChannelGains &g = control::internal::gains[c];
+        int32_t t = hold[c] + lrintf((turns[c] - base[c]) * g.cpr);
+        t = t > g.limit_max_counts ? g.limit_max_counts : (t < g.limit_min_counts ? g.limit_min_counts : t);
+        offset[c] = t - hold[c];
+    }
+    return true;
+}
+
+// One IMU report (its bend and direction, 0.01 deg, dt_ticks after the one before).
+void update(int16_t bend, int16_t direction, uint32_t dt_ticks)
+{
+    int32_t hold[3];
+    bool arrived = true;
+    float alpha_d = 0.0f, beta_d = 0.0f;
+    if (!desired_bend(hold, &arrived, &beta_d, &alpha_d)) {
+        return;  // no model bend (a target outside the model): the correction stays
     }
     uint32_t period_us = commands::params_global.tick_period_us;
     if (!arrived) {
@@ -125,11 +162,6 @@ void update(const imu::Angles &a, uint32_t dt_ticks)
         settled_ticks = (uint16_t)(settled_ticks + dt_ticks);
     }
     bool settled = arrived && (uint32_t)settled_ticks * period_us >= (uint32_t)prm.settle_ms * 1000u;
-    float alpha_d = 0.0f, beta_d = 0.0f, c_res = 0.0f;
-    int16_t bend = 0, direction = 0;
-    if (tsa_manip_forward3(&p, theta, &alpha_d, &c_res, &beta_d) != TSA_OK || !imu::tip(a, &bend, &direction)) {
-        return;  // no model bend (a target outside the model): the correction stays
-    }
     float beta_m = (float)bend * CENTIDEG_TO_RAD, alpha_m = (float)direction * CENTIDEG_TO_RAD;
     float dx = beta_d * cosf(alpha_d), dy = beta_d * sinf(alpha_d);
     float ex = dx - beta_m * cosf(alpha_m), ey = dy - beta_m * sinf(alpha_m);
@@ -152,28 +184,16 @@ void update(const imu::Angles &a, uint32_t dt_ticks)
         ux *= limit / un;
         uy *= limit / un;
     }
-    // The targets move by the inverse's change from the desired to the corrected bend: no
-    // correction leaves them exactly as the open loop set them (the inverse is not continuous
-    // at the straight arm, so its round trip through the forward model is not the identity there).
     int32_t offset[3] = {0, 0, 0};
     if (ux != 0.0f || uy != 0.0f) {
-        float tx = dx + ux, ty = dy + uy;
-        float base[3], turns[3];
-        bool base_clamped = false, clamped = false;
-        if (bend::to_turns(ch, beta_d, alpha_d, base, &base_clamped) != TSA_OK ||
-            bend::to_turns(ch, sqrtf(tx * tx + ty * ty), atan2f(ty, tx), turns, &clamped) != TSA_OK) {
+        bool clamped = false;
+        if (!offsets_for(hold, beta_d, alpha_d, dx + ux, dy + uy, offset, &clamped)) {
             return;
         }
         if (clamped) {
             saturated = true;  // beyond pi/3: this step's integration is not kept (no wind-up)
             ix = integral[0];
             iy = integral[1];
-        }
-        for (uint8_t c = 0; c < 3; ++c) {
-            const control::ChannelGains &g = control::internal::gains[c];
-            int32_t t = hold[c] + lrintf((turns[c] - base[c]) * g.cpr);
-            t = t > g.limit_max_counts ? g.limit_max_counts : (t < g.limit_min_counts ? g.limit_min_counts : t);
-            offset[c] = t - hold[c];
         }
     }
     integral[0] = ix;
@@ -241,18 +261,25 @@ void poll()
         }
         return;
     }
-    imu::Angles a;
-    imu::angles(&a);
     uint32_t now = control::tick_count();
-    if (!(a.state & TSA_IMU_ENABLED)) {
-        latch(TSA_BEND_LOOP_FAULT_ABSENT);
-        return;
+    int16_t bend = 0, direction = 0;
+    uint32_t sample_tick;
+    bool fresh;
+    {
+        imu::Angles a;
+        imu::angles(&a);
+        if (!(a.state & TSA_IMU_ENABLED)) {
+            latch(TSA_BEND_LOOP_FAULT_ABSENT);
+            return;
+        }
+        sample_tick = a.sample_tick;
+        fresh = a.valid && (int32_t)(sample_tick - last_tick) > 0 && imu::tip(a, &bend, &direction);
     }
-    int32_t fresh = (int32_t)(a.sample_tick - last_tick);
-    if (a.valid && fresh > 0) {
+    if (fresh) {
+        uint32_t dt = sample_tick - last_tick;
         uint32_t stale_ticks = (uint32_t)prm.stale_ms * 1000u / commands::params_global.tick_period_us;
-        update(a, (uint32_t)fresh > stale_ticks ? stale_ticks : (uint32_t)fresh);
-        last_tick = a.sample_tick;
+        update(bend, direction, dt > stale_ticks ? stale_ticks : dt);
+        last_tick = sample_tick;
         return;
     }
     if ((uint32_t)(now - last_tick) * commands::params_global.tick_period_us > (uint32_t)prm.stale_ms * 1000u) {
