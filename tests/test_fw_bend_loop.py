@@ -88,7 +88,7 @@ def test_loop_on_removes_the_steady_error_of_a_wrong_model_within_its_limit() ->
     short at rest; the loop, fed by a noise-free IMU, brings the true bend to the target, and
     with a 1-deg limit it corrects by 1 deg at most."""
     require_sim()
-    errors, states, setpoints = {}, {}, {}
+    errors, states, setpoints, stack = {}, {}, {}, {}
     for label, loop in (("off", None), ("on", {"enabled": 1, "ki_per_s": 1.0, "limit_deg": 10.0}),
                         ("clamped", {"enabled": 1, "ki_per_s": 1.0, "limit_deg": 1.0})):
         with SimulatedBoard(elf=FW_ELF, channel_plants=ARM_PLANTS, params={"imu_noise_deg": 0.0}) as board:
@@ -99,6 +99,7 @@ def test_loop_on_removes_the_steady_error_of_a_wrong_model_within_its_limit() ->
             errors[label] = true_error_deg(board)
             states[label] = link.call("get_bend_loop")
             setpoints[label] = np.array(link.status()["setpoint_turns"][:3])
+            stack[label] = int(link.call("get_diag")["stack_free_min"])
             link.close()
     assert errors["off"] > 2.0, errors  # the wrong model's steady error
     assert errors["on"] < 0.35 * errors["off"], errors
@@ -110,6 +111,7 @@ def test_loop_on_removes_the_steady_error_of_a_wrong_model_within_its_limit() ->
     assert math.hypot(*clamped["correction_centideg"]) / 100.0 <= 1.0 + 0.02
     assert clamped["state"] & LOOP["saturated"]
     assert errors["off"] - 1.3 < errors["clamped"] < errors["off"] - 0.5, errors
+    assert min(stack.values()) >= 256  # the stack-margin rule with the loop's inverses in the main loop
     # the corrections are turns on top of the open loop's targets
     assert np.abs(setpoints["on"] - setpoints["off"]).max() > 0.2
 
