@@ -31,3 +31,13 @@ def test_latched_fault_refusal_is_explained() -> None:
            "field": int(p.lib.TSA_BEND_LOOP_FAULT_STALE), "block": int(p.lib.TSA_NAK_BLOCK_BEND_LOOP)}
     text = p.nak_description(nak)
     assert "IMU loop" in text and "stale_ms" in text and "CLEAR_FAULTS" in text
+
+
+def test_the_loop_file_is_valid_and_switches_the_loop_on() -> None:
+    ps = paramfile.load("params/arm_imu_loop.toml")
+    assert ps.bend["enabled"] == 1 and set(ps.bend) == {f.name for f in paramfile.fields("bend")}
+    assert not ps.global_ and not any(ps.channels.values())
+    paramfile.validate(ps, {}, {}, "params/arm_imu_loop.toml", base_bend=p.param_defaults("bend"))
+    # the file's values are the device's defaults but for enabled
+    assert {k: v for k, v in ps.bend.items() if k != "enabled"} == pytest.approx(
+        {k: v for k, v in p.param_defaults("bend").items() if k in ps.bend and k != "enabled"})
