@@ -304,3 +304,28 @@ def test_cli_open_loop_compare_runs_the_same_trajectory_with_the_imu_loop(tmp_pa
     assert 2 * ONE_COUNT < np.quantile(moved, 0.99) < 2.5  # corrected, by a few degrees' worth of turns
     for run in ("open_loop", "imu_loop"):
         assert summary[run]["true_beta_error_at_rest_deg"] is not None
+
+
+def test_imu_loop_removes_the_steady_error_of_a_wrong_model_on_the_same_trajectory() -> None:
+    """The device's string radius 6 % above the plant's (the open loop under-twists) and a
+    noise-free IMU: the same random bends open loop and with the IMU loop; at the end of each
+    hold the loop's true bend is much nearer the target than the open loop's."""
+    import contextlib
+
+    require_sim()
+    from tsactl.device import protocol as p
+
+    wrong = {"tsa_r0_m": p.param_defaults("channel")["tsa_r0_m"] * 1.06}
+    traj = tj.random_bends(8.0, 3, seed=3)
+    with contextlib.ExitStack() as stack:
+        sim = stack.enter_context(scripted_board(tick_period_s=8e-3, channel_plants=ARM_PLANTS, truth_rate_hz=200.0,
+                                                 params={0: {"imu_noise_deg": 0.0}}))
+        board = stack.enter_context(Board.connect(sim.url, reset=False, reply_timeout_s=5.0))
+        s = ArmSession(board, sim=sim, tick_period_us=8000, channel_params=wrong)
+        rec_open, rec_loop = arm.run_open_loop_compare(s, traj, imu_loop={"ki_per_s": 1.5})
+        assert s.underran() == []
+    r = arm.open_loop_compare_summary(rec_open, rec_loop).summary
+    off, on = r["open_loop"], r["imu_loop"]
+    assert off["true_beta_error_at_rest_deg"] > 1.0, off  # the wrong model's steady error
+    assert on["true_beta_error_at_rest_deg"] < 0.4 * off["true_beta_error_at_rest_deg"], (off, on)
+    assert r["imu_loop_device"]["updates"] > 1000

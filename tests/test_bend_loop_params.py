@@ -41,3 +41,14 @@ def test_the_loop_file_is_valid_and_switches_the_loop_on() -> None:
     # the file's values are the device's defaults but for enabled
     assert {k: v for k, v in ps.bend.items() if k != "enabled"} == pytest.approx(
         {k: v for k, v in p.param_defaults("bend").items() if k in ps.bend and k != "enabled"})
+
+
+def test_status_line_names_the_state_and_the_correction() -> None:
+    from tsactl.commands.status import bend_loop_text
+
+    bits = p.BEND_LOOP_BITS
+    line = bend_loop_text({"state": bits["enabled"] | bits["fault_stale"], "correction_centideg": [150, -25],
+                           "error_centideg": [0, 0], "updates": 7})
+    assert "fault_stale" in line and "enabled" in line and "active" not in line
+    assert "(1.50, -0.25) deg" in line and "7 reports" in line
+    assert set(bits) == {"enabled", "active", "integrating", "saturated", "fault_stale", "fault_absent"}

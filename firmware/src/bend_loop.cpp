@@ -1,6 +1,7 @@
 #include "bend_loop.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 #include <util/atomic.h>
 
@@ -22,17 +23,26 @@ const float DEG_TO_RAD = (float)(M_PI / 180.0);
 
 // Flag bits beside the TSA_BEND_LOOP_* state bits (the fault bits are latched in `faults`).
 const uint8_t ARMED = 0x80;  // a bending setpoint drives the arm since the last reset
+// The desired bend moving more than this between two reports (0.01 deg) is a new target: 0.5 deg
+// in 10 ms, so a ramp slower than 50 deg/s keeps its correction.
+const int16_t NEW_TARGET_CENTIDEG = 50;
+// Below this bend the arm is straight for the loop: the inverse is not continuous at the straight
+// arm (which TSAs take the slack depends on the direction) and the direction is undefined, so a
+// desired bend below it is left to the open loop and a corrected one is kept at least this long.
+const float STRAIGHT_RAD = (float)(2.0 * M_PI / 180.0);
 
 tsa_params_bend_t prm;
 float integral[2];        // rad, bend-plane x, y
 uint32_t last_tick;       // sample tick of the last report used (or of arming: the stale clock)
 int16_t shown[4];         // correction x, y and error x, y, 0.01 deg (GET_BEND_LOOP)
 uint16_t updates;
-uint16_t settled_ticks;   // ticks the motors have been within settle_rev of their targets (saturating)
+uint16_t settled_ticks;   // ticks the motors have been within settle_rev since the target changed (saturating)
 uint8_t flags;            // TSA_BEND_LOOP_ACTIVE | INTEGRATING | SATURATED, ARMED
 uint8_t faults;           // TSA_BEND_LOOP_FAULT_* latched
 
 #if TSA_FW_IMU
+int16_t last_desired[2];  // the desired bend-plane x, y of the last report, 0.01 deg: a step is a new target
+
 int16_t centideg(float rad)
 {
     float v = rad * RAD_TO_CENTIDEG;
@@ -155,15 +165,23 @@ void update(int16_t bend, int16_t direction, uint32_t dt_ticks)
         return;  // no model bend (a target outside the model): the correction stays
     }
     uint32_t period_us = commands::params_global.tick_period_us;
-    if (!arrived) {
-        settled_ticks = 0;  // travelling to a new target: it starts from the open loop
+    float dx = beta_d * cosf(alpha_d), dy = beta_d * sinf(alpha_d);
+    int16_t qx = centideg(dx), qy = centideg(dy);
+    if (abs(qx - last_desired[0]) > NEW_TARGET_CENTIDEG || abs(qy - last_desired[1]) > NEW_TARGET_CENTIDEG ||
+        beta_d < STRAIGHT_RAD) {
+        settled_ticks = 0;  // a new target starts from the open loop
         integral[0] = integral[1] = 0.0f;
-    } else if (settled_ticks < 0xFFFFu - dt_ticks) {
+    }
+    last_desired[0] = qx;
+    last_desired[1] = qy;
+    // Time counts while the motors are within settle_rev (the ringing after they arrive); a
+    // motor pulled out of the band by the arm pauses it and the integration, it does not reset.
+    if (arrived && settled_ticks < 0xFFFFu - dt_ticks) {
         settled_ticks = (uint16_t)(settled_ticks + dt_ticks);
     }
-    bool settled = arrived && (uint32_t)settled_ticks * period_us >= (uint32_t)prm.settle_ms * 1000u;
+    bool straight = beta_d < STRAIGHT_RAD;
+    bool settled = arrived && !straight && (uint32_t)settled_ticks * period_us >= (uint32_t)prm.settle_ms * 1000u;
     float beta_m = (float)bend * CENTIDEG_TO_RAD, alpha_m = (float)direction * CENTIDEG_TO_RAD;
-    float dx = beta_d * cosf(alpha_d), dy = beta_d * sinf(alpha_d);
     float ex = dx - beta_m * cosf(alpha_m), ey = dy - beta_m * sinf(alpha_m);
     float limit = prm.limit_deg * DEG_TO_RAD;
     float step = prm.ki_per_s * (float)dt_ticks * (float)period_us * 1e-6f;
@@ -177,7 +195,8 @@ void update(int16_t bend, int16_t direction, uint32_t dt_ticks)
             iy *= limit / n;
         }
     }
-    float ux = ix + prm.kp * ex, uy = iy + prm.kp * ey;
+    float kp = straight ? 0.0f : prm.kp;
+    float ux = ix + kp * ex, uy = iy + kp * ey;
     float un = sqrtf(ux * ux + uy * uy);
     bool saturated = un >= limit;
     if (un > limit) {
@@ -187,7 +206,12 @@ void update(int16_t bend, int16_t direction, uint32_t dt_ticks)
     int32_t offset[3] = {0, 0, 0};
     if (ux != 0.0f || uy != 0.0f) {
         bool clamped = false;
-        if (!offsets_for(hold, beta_d, alpha_d, dx + ux, dy + uy, offset, &clamped)) {
+        float tx = dx + ux, ty = dy + uy, tn = sqrtf(tx * tx + ty * ty);
+        if (tn < STRAIGHT_RAD) {
+            tx = tn > 0.0f ? tx * (STRAIGHT_RAD / tn) : dx;
+            ty = tn > 0.0f ? ty * (STRAIGHT_RAD / tn) : dy;
+        }
+        if (!offsets_for(hold, beta_d, alpha_d, tx, ty, offset, &clamped)) {
             return;
         }
         if (clamped) {

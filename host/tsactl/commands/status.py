@@ -32,9 +32,23 @@ def _text(d: dict) -> str:
         faults = ",".join(fault_names(s["faults"][i])) or "-"
         lines.append(f"channel {ch}: measured {s['measured_turns'][i]:9.4f} rev, setpoint {s['setpoint_turns'][i]:9.4f} rev, "
                      f"mode {'stream' if s['mode'][i] else 'hold'}, faults {faults}, model {model_text(models.get(ch, []))}")
+    loop = d.get("bend_loop")
+    if loop and loop["state"]:
+        lines.append(bend_loop_text(loop))
     if any(models.values()):
         lines.append("models are in the device's RAM only: a reset loses them (push again with tsactl model push)")
     return "\n".join(lines)
+
+
+def bend_loop_text(loop: dict) -> str:
+    """One line on the bending space's IMU loop (BEND_LOOP): its state bits, correction, error."""
+    from tsactl.device import protocol as p  # noqa: PLC0415
+
+    bits = [name for name, v in p.BEND_LOOP_BITS.items() if int(loop["state"]) & v]
+    cx, cy = (v / 100.0 for v in loop["correction_centideg"])
+    ex, ey = (v / 100.0 for v in loop["error_centideg"])
+    return (f"IMU loop: {', '.join(bits)}; correction ({cx:.2f}, {cy:.2f}) deg, last error ({ex:.2f}, {ey:.2f}) deg "
+            f"(bend-plane x, y), {loop['updates']} reports")
 
 
 def model_text(models: list[dict]) -> str:
@@ -62,6 +76,8 @@ def status(as_json: bool, **conn) -> None:
                 "param_source": p.PARAM_SOURCES.get(st["param_source"], "?"),
                 "faults": {ch: fault_names(st["faults"][channel_index(ch)]) for ch in CHANNEL_NUMBERS},
                 "host_link": board.link.stats.as_dict(), "owner": getattr(board, "owner", None)}
+        if hasattr(board, "bend_loop"):  # a direct link (the owner's socket does not forward it)
+            data["bend_loop"] = board.bend_loop()
         emit(data, as_json, _text)
 
 

@@ -512,6 +512,10 @@ def model_check_text(check: int) -> str | None:
 MODEL_CHECKS: dict[int, str] = {v: model_check_text(v) or "" for v in _constants("TSA_MODEL_CHECK_").values()}
 
 
+#: GET_BEND_LOOP state bits (TSA_BEND_LOOP_*: enabled, active, integrating, saturated, fault_stale, fault_absent)
+BEND_LOOP_BITS: dict[str, int] = {name.lower(): v for name, v in _constants("TSA_BEND_LOOP_").items() if name != "FAULTS"}
+
+
 def nak_description(nak: Mapping[str, Any]) -> str:
     """Readable text of a NAK payload dict."""
     cmd = MSG_NAMES.get(int(nak["cmd_type"]), f"0x{int(nak['cmd_type']):02x}")
