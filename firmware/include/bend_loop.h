@@ -4,10 +4,12 @@
 // bending setpoint or stream drives them: the desired bend is the forward model (2.30)-(2.33) of
 // the three motors' open-loop targets (so soft-limit and pi/3 clamps are in it), the error is
 // desired minus measured as the bend-plane vector beta (cos alpha, sin alpha) (alpha's wrap and
-// the straight arm's undefined direction do not matter there), its integral (only once every arm
-// motor has been within settle_rev of its target for settle_ms: neither the travel nor the arm's
-// ringing after it is wound up; a motor leaving the band, i.e. a new target, zeroes it) plus kp
-// times it is the correction, |correction| <= limit_deg; the corrected bend goes through bend::to_turns (beta <=
+// the straight arm's undefined direction do not matter there), its integral (only while every
+// arm motor is within settle_rev of its target, and once they have been so for settle_ms since
+// the target last changed: neither the travel nor the arm's ringing after it is wound up; a step
+// of the desired bend, i.e. a new target, zeroes it; a desired bend below 2 deg, the straight arm
+// where the inverse is not continuous, is left to the open loop) plus kp times it is the
+// correction, |correction| <= limit_deg; the corrected bend goes through bend::to_turns (beta <=
 // pi/3) and the soft limits, and the tick adds the difference to the open-loop targets
 // (offset_counts). A reset (new stream, flush, e-stop, CLEAR_FAULTS, a latched channel fault,
 // leaving the space, new parameters) folds the correction into the held targets and zeroes it.
