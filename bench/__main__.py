@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 BENCH_MODULES: list[str] = ["bench.preisach", "bench.models", "bench.sim", "bench.tcs", "bench.firmware", "bench.heater", "bench.current", "bench.link",
-                            "bench.link_profile", "bench.imu", "bench.adaptive"]
+                            "bench.link_profile", "bench.imu", "bench.bend_loop", "bench.adaptive"]
 FIGURE_NAMES_FILE = Path(__file__).resolve().parent / "figure_names.txt"
 
 
