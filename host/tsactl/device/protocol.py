@@ -512,6 +512,10 @@ def model_check_text(check: int) -> str | None:
 MODEL_CHECKS: dict[int, str] = {v: model_check_text(v) or "" for v in _constants("TSA_MODEL_CHECK_").values()}
 
 
+#: GET_BEND_LOOP state bits (TSA_BEND_LOOP_*: enabled, active, integrating, saturated, fault_stale, fault_absent)
+BEND_LOOP_BITS: dict[str, int] = {name.lower(): v for name, v in _constants("TSA_BEND_LOOP_").items() if name != "FAULTS"}
+
+
 def nak_description(nak: Mapping[str, Any]) -> str:
     """Readable text of a NAK payload dict."""
     cmd = MSG_NAMES.get(int(nak["cmd_type"]), f"0x{int(nak['cmd_type']):02x}")
@@ -524,6 +528,10 @@ def nak_description(nak: Mapping[str, Any]) -> str:
             text += f": {f.name} {PARAM_RULES[f.name]}"
     elif int(nak["block"]) == int(lib.TSA_NAK_BLOCK_ADAPTIVE):
         text += f" ({adaptive_check_text(fld)})"
+    elif int(nak["block"]) == int(lib.TSA_NAK_BLOCK_BEND_LOOP):
+        text += (" (the bending space's IMU loop latched a fault: "
+                 + ("the IMU is off" if fld & int(lib.TSA_BEND_LOOP_FAULT_ABSENT) else "no IMU report within stale_ms")
+                 + "; CLEAR_FAULTS on the arm's channels)")
     elif cmd in ("model_chunk", "model_commit") and fld in MODEL_CHECKS:
         text += f" ({MODEL_CHECKS[fld]})"
     elif cmd == "stream_setpoints" and fld == int(lib.TSA_FIELD_MODEL_STAGED):
