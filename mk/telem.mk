@@ -15,6 +15,8 @@ $(SIM_PROF_BIN): $(SIM_OBJ) $(SIM_SHARED_OBJ) $(SIM_PROF_OBJ)
 	gcc -o $@ $^ -Wl,--wrap=avr_init,--wrap=avr_reset $(SIM_LIBS)
 
 BENCH_DEPS += sim-prof
+# tests/test_hold_profile.py runs the hold tick on it
+TEST_DEPS += sim-prof
 
 # The firmware again with -g added (GCC's code does not depend on -g): the same instructions at
 # the same addresses, plus the line tables addr2line needs to name inlined functions.
