@@ -13,7 +13,7 @@ import pytest
 
 from tsactl.simboard.harness import SimulatedBoard
 
-from fwutil import FW_ELF, FwLink, require_sim
+from fwutil import FW_ELF, FwLink, Nak, require_sim
 from test_fw_sensors import get_models
 
 pytestmark = pytest.mark.sim
@@ -81,3 +81,64 @@ def test_braking_tracks_the_cs_offset_and_a_drv8871_channel_reports_none() -> No
     assert braked["current_ma"][CH] == -32768  # no drive yet: nothing sensed
     assert abs(driving["current_ma"][CH] - true_a * 1000.0) <= MA_PER_CODE
     assert true_a > 1.5
+
+
+def test_telemetry_current_tail_follows_the_true_current() -> None:
+    """With telemetry_current the TELEMETRY frame carries the G2 currents (76 bytes): the stalled
+    shaft's reading in every frame of the last 100 ms within one ADC code / D of the simulator's
+    true current, and TSA_TELEMETRY_NONE for the DRV8871 channels. At 1 kHz and 1 Mbaud the tail
+    needs decimation 2 (85 % of the line at decimation 1: refused naming telemetry_decimation)."""
+    require_sim()
+    with SimulatedBoard(elf=FW_ELF) as board:
+        link = _g2_link(board, max_effort_v=8.0)
+        with pytest.raises(Nak) as refused:
+            link.set_params("global", {"telemetry_current": 1})  # decimation 1 at 1 kHz: 85 %
+        assert refused.value.fields["field"] == 2  # telemetry_decimation
+        link.set_params("global", {"telemetry_current": 1, "telemetry_decimation": 2})
+        board.stall(CH, True)
+        link.call("set_setpoint", value=[0.0, 0.0, 0.0, 50.0], mask=1 << CH)
+        link.wait_sim(0.25)
+        link.telemetry.clear()
+        link.wait_sim(0.1)
+        frames = list(link.telemetry)
+        true_a = board.truth()["current_A"][-1, CH]
+        link.set_params("global", {"telemetry_current": 0})
+        link.telemetry.clear()
+        link.wait_sim(0.02)
+        without = list(link.telemetry)
+        link.close()
+    assert len(frames) >= 45  # 500 Hz for 100 ms
+    duty = 8.0 / SUPPLY_V
+    readings = np.array([f["current_ma"][CH] for f in frames], dtype=float)
+    assert np.all(np.abs(readings - true_a * 1000.0) <= MA_PER_CODE / duty), (readings, true_a)
+    assert readings.mean() == pytest.approx(true_a * 1000.0, rel=0.12)
+    assert all(f["current_ma"][c] == -32768 for f in frames for c in range(4) if c != CH)
+    assert without and all(f["current_ma"] == [-32768] * 4 for f in without)  # no tail: NONE on the host
+
+
+def test_cs_gain_parameter_scales_the_reading_and_a_wrong_gain_shows() -> None:
+    """The simulated G2 senses 40 mV/A (a reseller's figure) while the firmware assumes its default
+    20 mV/A: the reading is twice the true current. With g2_cs_uv_per_a = 40000 it is right again.
+    A gain outside 5..65 mV/A is refused and the block before it stays."""
+    require_sim()
+    with SimulatedBoard(elf=FW_ELF) as board:
+        board.set_params(CH, cs_V_per_A=0.040)
+        link = _g2_link(board, max_effort_v=8.0)
+        board.stall(CH, True)
+        link.call("set_setpoint", value=[0.0, 0.0, 0.0, 50.0], mask=1 << CH)
+        link.wait_sim(0.25)
+        wrong = get_models(link)["current_ma"][CH]
+        link.set_params("global", {"g2_cs_uv_per_a": 40000})
+        link.wait_sim(0.25)
+        right = get_models(link)["current_ma"][CH]
+        true_a = board.truth()["current_A"][-1, CH]
+        for bad in (4999, 65001):
+            with pytest.raises(Nak) as refused:
+                link.set_params("global", {"g2_cs_uv_per_a": bad})
+            assert refused.value.fields["field"] == 16  # g2_cs_uv_per_a
+        kept = link.get_params("global")["g2_cs_uv_per_a"]
+        link.close()
+    duty = 8.0 / SUPPLY_V
+    assert wrong == pytest.approx(2000.0 * true_a, rel=0.12), (wrong, true_a)
+    assert abs(right - true_a * 1000.0) <= MA_PER_CODE / 2 / duty, (right, true_a)  # one code is 122 mA at 40 mV/A
+    assert kept == 40000

@@ -20,7 +20,8 @@ HEADER = Path(__file__).resolve().parent.parent / "shared" / "include" / "tsa" /
 
 def test_every_payload_struct_has_a_message_and_the_table_gives_its_size() -> None:
     text = HEADER.read_text()
-    structs = set(re.findall(r"\btsa_msg_([a-z0-9_]+)_t;", text)) - {"desc"}
+    tails = {t.removeprefix("tsa_msg_").removesuffix("_t") for t in p.OPTIONAL_TAILS.values()}
+    structs = set(re.findall(r"\btsa_msg_([a-z0-9_]+)_t;", text)) - {"desc"} - tails
     assert structs, "no payload structs found in messages.h"
     assert structs <= set(p.MESSAGES), "a payload struct has no row in TSA_MESSAGES"
     for name, m in p.MESSAGES.items():
@@ -90,10 +91,19 @@ def test_telemetry_layout_matches_documented_struct_format() -> None:
         0b11_10_01_00,  # drive: channel 4 coasting (3), 3 braked (2), 2 holding (1), 1 running (0)
     )
     assert len(ref) == 68 == p.payload_size("telemetry")
-    rec = np.frombuffer(ref * 2, dtype=telemetry.TELEMETRY_DTYPE)
+    rec = np.frombuffer(telemetry.full_payload(ref) * 2, dtype=telemetry.TELEMETRY_DTYPE)
     assert telemetry.drive_states(rec).tolist() == [values["drive"]] * 2
     assert p.pack("telemetry", **values) == ref
-    assert p.unpack("telemetry", ref) == values
+    assert p.unpack("telemetry", ref) == values | {"current_ma": [-32768] * 4}  # no current tail
+    assert rec["current_ma"].tolist() == [[-32768] * 4] * 2
+    # the current tail (telemetry_current): four int16 mA right after the 68 bytes
+    tail = struct.pack("<4h", -32768, 1234, -250, 7)
+    with_tail = p.pack("telemetry", **values, current_ma=[-32768, 1234, -250, 7])
+    assert with_tail == ref + tail and len(with_tail) == p.telemetry_bytes(1) == 76
+    assert p.unpack("telemetry", with_tail)["current_ma"] == [-32768, 1234, -250, 7]
+    assert np.frombuffer(telemetry.full_payload(with_tail), dtype=telemetry.TELEMETRY_DTYPE)["current_ma"].tolist() == \
+        [[-32768, 1234, -250, 7]]
+    assert telemetry.full_payload(ref[:-1]) is None
     # fsr_codes: 10 bits each, little-endian: 0x3FF02801 -> FSR1 1, FSR2 10, FSR3 1023, bit 31 clear
     codes, valid = telemetry.fsr_codes(rec["fsr_codes"])
     assert codes.tolist() == [[1, 10, 1023]] * 2 and valid.tolist() == [True, True]
@@ -164,6 +174,8 @@ def test_pack_unpack_round_trip(name: str) -> None:
     payload = p.pack(name, **values)
     assert len(payload) == ffi.sizeof(sname)
     back = p.unpack(name, payload)
+    if sname in p.OPTIONAL_TAILS:  # the tail's fields, absent from the payload: NONE
+        values |= {f: [-32768] * t.type.length for f, t in ffi.typeof(p.OPTIONAL_TAILS[sname]).fields}
     assert back == values
     frame = p.FrameDecoder().feed(p.encode_frame(9, name, payload))
     assert len(frame) == 1 and frame[0].name == name and frame[0].fields() == values

@@ -177,3 +177,44 @@ def test_image_select_newest_valid_with_wrap() -> None:
     assert _select(_image(2), bytes(broken)) == (0, "slot_a")
     assert _select(erased, erased) == (-1, "defaults")
     assert _select(bytes(broken), erased) == (-1, "defaults_corrupt")
+
+
+def test_line_share_counts_the_current_tail() -> None:
+    """telemetry_current adds tsa_msg_telemetry_current_t (8 bytes) to every frame: the rule
+    counts the wire bytes of the frame as sent. At 1 kHz and 1 Mbaud: 77 % without it (allowed at
+    decimation 1), 85 % with it (refused naming telemetry_decimation), 42.5 % at decimation 2."""
+    tail = ffi.sizeof("tsa_msg_telemetry_current_t")
+    assert tail == 8 and p.telemetry_bytes(1) == p.payload_size("telemetry") + tail
+    for current in (0, 1):
+        frame_bits = (p.telemetry_bytes(current) + p.FRAME_OVERHEAD) * 10
+        for code, baud in p.BAUD_RATES.items():
+            for tick_us, decimation in ((1000, 1), (1000, 2), (1625, 3), (8000, 1)):
+                expected = 100.0 * frame_bits / (tick_us * decimation * 1e-6) / baud
+                assert p.telemetry_line_percent(tick_us, decimation, code, current) == pytest.approx(expected, rel=1e-6)
+
+    def check(**values: int) -> tuple[str, str | None]:
+        c = p.validate_params("global", p.pack_params("global", values))
+        return c.status_name, c.field_name
+
+    assert p.telemetry_line_percent(1000, 1, 0, 1) == pytest.approx(85.0)
+    assert check(baud_code=0, tick_period_us=1000, telemetry_decimation=1) == ("TSA_OK", None)
+    assert check(baud_code=0, tick_period_us=1000, telemetry_decimation=1, telemetry_current=1) == \
+        ("TSA_ERR_PARAM", "telemetry_decimation")
+    assert check(baud_code=0, tick_period_us=1000, telemetry_decimation=2, telemetry_current=1) == ("TSA_OK", None)
+    # exactly 80 % with the tail at 500 kbaud: 85 bytes every 2,125 us
+    exact_us = (p.telemetry_bytes(1) + p.FRAME_OVERHEAD) * 10 * 1_000_000 * 100 // (80 * 500_000)
+    assert exact_us == 2125
+    assert check(baud_code=1, tick_period_us=exact_us, telemetry_decimation=1, telemetry_current=1) == ("TSA_OK", None)
+    assert check(baud_code=1, tick_period_us=exact_us - 1, telemetry_decimation=1, telemetry_current=1) == \
+        ("TSA_ERR_PARAM", "telemetry_decimation")
+    assert "telemetry_current" in p.PARAM_RULES["telemetry_decimation"]
+
+
+def test_cs_gain_range_and_default_from_the_rig() -> None:
+    f = {x.name: x for x in p.param_fields("global")}["g2_cs_uv_per_a"]
+    assert (f.min, f.max, f.unit) == (5000, 65000, "uV/A")
+    assert p.param_defaults("global")["g2_cs_uv_per_a"] == int(lib.TSA_RIG_G2_CS_UV_PER_A) == 20000
+    for bad, status in ((4999, "TSA_ERR_RANGE"), (65001, "TSA_ERR_RANGE")):
+        c = p.validate_params("global", p.pack_params("global", {"g2_cs_uv_per_a": bad}))
+        assert (c.status_name, c.field_name) == (status, "g2_cs_uv_per_a")
+    assert p.validate_params("global", p.pack_params("global", {"g2_cs_uv_per_a": 40000})).ok

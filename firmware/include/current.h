@@ -17,6 +17,8 @@ namespace current {
 
 // Driver kind of channel c (TSA_DRIVER_*), from apply_channel.
 void set_driver(uint8_t c, uint8_t driver);
+// CS gain of the G2 drivers, uV/A (global g2_cs_uv_per_a), from apply_global.
+void set_gain(uint16_t uv_per_a);
 // Bit c set: channel c has a G2 (its CS line is in the ADC round-robin).
 uint8_t g2_mask();
 // A CS conversion of channel c (tick context), with the duty the bridge held while it settled.

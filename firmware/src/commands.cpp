@@ -116,9 +116,9 @@ void load_defaults()
 
 // Telemetry this often fits the line UART0 runs at now (tsa_params_validate checks the block's
 // own baud_code, which applies only after a reset; tick period and decimation apply at once).
-bool telemetry_fits_line(uint16_t tick_period_us, uint16_t decimation)
+bool telemetry_fits_line(uint16_t tick_period_us, uint16_t decimation, uint8_t telemetry_current)
 {
-    return tsa_params_telemetry_fits(tick_period_us, decimation, line_baud_code) == TSA_OK;
+    return tsa_params_telemetry_fits(tick_period_us, decimation, line_baud_code, telemetry_current) == TSA_OK;
 }
 
 // stream_push's check of a column not in the turns space (control::StreamValueFn).
@@ -262,7 +262,7 @@ void cmd_set_params(const Payload &in)
     if (m.block == TSA_PARAM_BLOCK_GLOBAL) {
         tsa_params_global_t g;
         memcpy(&g, m.data, sizeof(g));
-        if (!telemetry_fits_line(g.tick_period_us, g.telemetry_decimation)) {
+        if (!telemetry_fits_line(g.tick_period_us, g.telemetry_decimation, g.telemetry_current)) {
             nak(TSA_ERR_PARAM, TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION, TSA_PARAM_BLOCK_GLOBAL);
             return;
         }
@@ -474,7 +474,7 @@ void cmd_set_telemetry(const Payload &in)
     uint16_t decimation = in.set_telemetry.decimation;
     if (decimation > TSA_TELEMETRY_DECIMATION_MAX) {
         nak(TSA_ERR_RANGE);
-    } else if (!telemetry_fits_line(params_global.tick_period_us, decimation)) {
+    } else if (!telemetry_fits_line(params_global.tick_period_us, decimation, params_global.telemetry_current)) {
         nak(TSA_ERR_PARAM, TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION, TSA_PARAM_BLOCK_GLOBAL);
     } else {
         control::set_telemetry_decimation(decimation);

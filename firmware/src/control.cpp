@@ -493,6 +493,7 @@ void apply_global(const tsa_params_global_t &g)
         telemetry_countdown = g.telemetry_decimation;
         telemetry_params_locked(&g);
     }
+    current::set_gain(g.g2_cs_uv_per_a);
     sensors::apply(g);
 }
 

@@ -9,12 +9,13 @@
 
 namespace {
 
-// mA per (code x 16) at full duty, times the PWM counts of full duty: i = dq * K / |duty|.
-// 5 V / 1024 per code / 20 mV per A = 244.14 mA per code.
-const int32_t MA_Q4_FULL_DUTY =
-    (int32_t)((5000000.0 / 1024.0 / 16.0) * 1000.0 / TSA_RIG_G2_CS_UV_PER_A * (PWM_TOP + 1u) + 0.5);
+// 5 V / 1024 per code / 16, in uV, x 1000 mA per A, x the PWM counts of full duty: divided by the
+// CS gain in uV/A it is the mA per (code x 16) at full duty, K (i = dq * K / |duty|).
+const uint32_t UV_Q4_X_MA_X_FULL_DUTY = (uint32_t)(5000000.0 / 1024.0 / 16.0 * 1000.0 * (PWM_TOP + 1u) + 0.5);
+static_assert(UV_Q4_X_MA_X_FULL_DUTY / TSA_G2_CS_UV_PER_A_MIN <= 0xFFFFu, "K fits 16 bits at the lowest gain");
 const uint16_t OFFSET_Q4_DEFAULT = (uint16_t)(TSA_RIG_G2_CS_OFFSET_UV * 1024.0 / 5000000.0 * 16.0 + 0.5);
 
+uint16_t ma_q4_full_duty = (uint16_t)((UV_Q4_X_MA_X_FULL_DUTY + TSA_RIG_G2_CS_UV_PER_A / 2u) / TSA_RIG_G2_CS_UV_PER_A);
 uint8_t g2;          // channels with a G2
 uint8_t braked;      // channel's previous sample was taken at duty 0
 uint8_t have;        // channel has a current estimate
@@ -46,6 +47,15 @@ void set_driver(uint8_t c, uint8_t driver)
     }
 }
 
+void set_gain(uint16_t uv_per_a)
+{
+    if (uv_per_a < TSA_G2_CS_UV_PER_A_MIN) {
+        return;  // the validator's range: never reached
+    }
+    uint16_t k = (uint16_t)((UV_Q4_X_MA_X_FULL_DUTY + uv_per_a / 2u) / uv_per_a);
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { ma_q4_full_duty = k; }
+}
+
 uint8_t g2_mask() { return g2; }
 
 void on_sample(uint8_t c, uint16_t code, int16_t duty)
@@ -68,7 +78,7 @@ void on_sample(uint8_t c, uint16_t code, int16_t duty)
     if (d > PWM_TOP + 1u) {
         d = PWM_TOP + 1u;
     }
-    int32_t ma = (int32_t)((int16_t)(q4 - offset_q4[c])) * MA_Q4_FULL_DUTY / (int16_t)d;
+    int32_t ma = (int32_t)((int16_t)(q4 - offset_q4[c])) * (int32_t)ma_q4_full_duty / (int16_t)d;
     if (duty < 0) {
         ma = -ma;
     }

@@ -3,9 +3,11 @@
 // (uart::write_unsolicited), so a main loop busy with stream commands for a few ticks does not
 // make it skip frames, and no frame is kept in RAM.
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 #include "control_internal.h"
+#include "current.h"
 #include "imu.h"
 #include "models.h"
 #include "sensors.h"
@@ -132,11 +134,23 @@ void telemetry_params_locked(const tsa_params_global_t *g)
 
 __attribute__((noinline)) void send_telemetry()
 {
-    tsa_msg_telemetry_t frame;
-    build_telemetry(&frame);
+    // The frame and, with telemetry_current, its current tail right after it (messages.h).
+    struct {
+        tsa_msg_telemetry_t base;
+        tsa_msg_telemetry_current_t current;
+    } frame;
+    static_assert(offsetof(decltype(frame), current) == sizeof(tsa_msg_telemetry_t), "the tail follows the frame");
+    build_telemetry(&frame.base);
+    uint8_t len = (uint8_t)sizeof(frame.base);
+    if (global_params->telemetry_current) {
+        for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+            frame.current.current_ma[c] = current::milliamps(c);
+        }
+        len = (uint8_t)sizeof(frame);
+    }
     // Never the room held for a command's reply (uart::claim_reply_room): on a saturated line
     // replies still go out and telemetry frames are dropped (counted, DIAG.telemetry_dropped).
-    if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, sizeof(frame), 0)) {
+    if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, len, 0)) {
         telemetry_dropped++;
     }
 }

@@ -36,6 +36,7 @@ static const tsa_param_field_t GLOBAL_FIELDS[] TSA_ROM = {
     FIELD(tsa_params_global_t, telemetry_decimation, TSA_PARAM_T_U16, 0, TSA_TELEMETRY_DECIMATION_MAX, "ticks"),
     FIELD(tsa_params_global_t, lease_timeout_ms, TSA_PARAM_T_U16, 0, 60000, "ms"),
     FIELD(tsa_params_global_t, baud_code, TSA_PARAM_T_U8, 0, 2, ""),
+    FIELD(tsa_params_global_t, telemetry_current, TSA_PARAM_T_U8, 0, 1, ""),
     FIELD(tsa_params_global_t, adc0_offset_v, TSA_PARAM_T_F32, -10.0f, 10.0f, "V"),
     FIELD(tsa_params_global_t, adc0_units_per_v, TSA_PARAM_T_F32, -10000.0f, 10000.0f, "units/V"),
     FIELD(tsa_params_global_t, sps_v_at_0mm, TSA_PARAM_T_F32, 0.0f, 6.0f, "V"),
@@ -46,9 +47,10 @@ static const tsa_param_field_t GLOBAL_FIELDS[] TSA_ROM = {
     FIELD(tsa_params_global_t, heater_tau_s, TSA_PARAM_T_F32, 0.1f, 10000.0f, "s"),
     FIELD(tsa_params_global_t, heater_cutoff_v, TSA_PARAM_T_F32, 0.0f, 30.0f, "V"),
     FIELD(tsa_params_global_t, heater_strain_timeout_ms, TSA_PARAM_T_U16, 1, 60000, "ms"),
+    FIELD(tsa_params_global_t, g2_cs_uv_per_a, TSA_PARAM_T_U16, TSA_G2_CS_UV_PER_A_MIN, TSA_G2_CS_UV_PER_A_MAX, "uV/A"),
 };
 
-#define GL_SPS_V_225 8
+#define GL_SPS_V_225 9
 #define SPS_MIN_SPAN_V 0.1 /* |sps_v_at_225mm - sps_v_at_0mm|: the sensor's span, volts */
 
 #define CH_LIMIT_MAX 5
@@ -114,7 +116,7 @@ static const tsa_param_rule_t RULES[] TSA_ROM = {
     {TSA_NAME("must differ from sps_v_at_0mm by at least " TSA_STR(SPS_MIN_SPAN_V) " V"), TSA_PARAM_BLOCK_GLOBAL, GL_SPS_V_225, {0, 0}},
     {TSA_NAME("telemetry may take at most " TSA_STR(TSA_TELEMETRY_LINE_PERCENT) " % of the device->host line, "
               "so that replies still get through: raise telemetry_decimation or tick_period_us, or use a faster "
-              "baud_code (the device also checks the rate it runs at now)"),
+              "baud_code, or clear telemetry_current (the G2 currents' " TSA_STR(TSA_TELEMETRY_CURRENT_BYTES) "-byte tail); the device also checks the rate it runs at now"),
      TSA_PARAM_BLOCK_GLOBAL, TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION, {0, 0}},
     {TSA_NAME("must be 25 (channel A, gain 128) or 27 (channel A, gain 64): the load cell is on channel A"),
      TSA_PARAM_BLOCK_ADAPTIVE, AD_HX711_PULSES, {0, 0}},
@@ -213,6 +215,7 @@ tsa_status_t tsa_params_global_default(tsa_params_global_t *p)
     p->heater_tau_s = 30.0f;
     p->heater_cutoff_v = 11.8f;
     p->heater_strain_timeout_ms = 500;
+    p->g2_cs_uv_per_a = TSA_RIG_G2_CS_UV_PER_A;
     return TSA_OK;
 }
 
@@ -381,7 +384,7 @@ tsa_status_t tsa_params_validate(uint8_t block, const void *data, size_t len, ui
             *bad_field = GL_SPS_V_225;
             return TSA_ERR_PARAM;
         }
-        if (tsa_params_telemetry_fits(g.tick_period_us, g.telemetry_decimation, g.baud_code) != TSA_OK) {
+        if (tsa_params_telemetry_fits(g.tick_period_us, g.telemetry_decimation, g.baud_code, g.telemetry_current) != TSA_OK) {
             *bad_field = TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION;
             return TSA_ERR_PARAM;
         }
@@ -389,12 +392,18 @@ tsa_status_t tsa_params_validate(uint8_t block, const void *data, size_t len, ui
     return TSA_OK;
 }
 
-tsa_status_t tsa_params_telemetry_fits(uint16_t tick_period_us, uint16_t decimation, uint8_t baud_code)
+uint8_t tsa_params_telemetry_bytes(uint8_t telemetry_current)
+{
+    return (uint8_t)(sizeof(tsa_msg_telemetry_t) + (telemetry_current ? sizeof(tsa_msg_telemetry_current_t) : 0u));
+}
+
+tsa_status_t tsa_params_telemetry_fits(uint16_t tick_period_us, uint16_t decimation, uint8_t baud_code,
+                                       uint8_t telemetry_current)
 {
     /* In integers, so that exactly TSA_TELEMETRY_LINE_PERCENT passes: frame_bits / period_us <=
      * percent / 100 x baud / 1e6, i.e. period_us >= frame_bits x 1e5 / (percent x kbaud). */
     uint32_t kbaud = tsa_params_baud(baud_code) / 1000u;
-    uint32_t frame_bits = (uint32_t)((sizeof(tsa_msg_telemetry_t) + TSA_FRAME_OVERHEAD) * 10u);
+    uint32_t frame_bits = (uint32_t)((tsa_params_telemetry_bytes(telemetry_current) + TSA_FRAME_OVERHEAD) * 10u);
     uint32_t per = (uint32_t)TSA_TELEMETRY_LINE_PERCENT * kbaud;
     uint32_t min_period_us;
     if (kbaud == 0 || tick_period_us == 0) {
@@ -408,7 +417,7 @@ tsa_status_t tsa_params_telemetry_fits(uint16_t tick_period_us, uint16_t decimat
 }
 
 tsa_status_t tsa_params_telemetry_line_percent(uint16_t tick_period_us, uint16_t decimation, uint8_t baud_code,
-                                               float *percent)
+                                               uint8_t telemetry_current, float *percent)
 {
     uint32_t baud = tsa_params_baud(baud_code);
     if (percent == NULL) {
@@ -420,7 +429,7 @@ tsa_status_t tsa_params_telemetry_line_percent(uint16_t tick_period_us, uint16_t
     }
     if (decimation != 0) {
         /* bits a second over bits the line carries a second, in percent */
-        float frame_bits = (float)((sizeof(tsa_msg_telemetry_t) + TSA_FRAME_OVERHEAD) * 10u);
+        float frame_bits = (float)((tsa_params_telemetry_bytes(telemetry_current) + TSA_FRAME_OVERHEAD) * 10u);
         *percent = 100.0f * frame_bits * 1e6f / ((float)tick_period_us * (float)decimation * (float)baud);
     }
     return TSA_OK;

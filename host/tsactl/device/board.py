@@ -113,10 +113,12 @@ class WireCodec:
     def _event(f: p.Frame) -> Event:
         try:
             if f.type == _TLM:
-                if len(f.payload) != TELEMETRY_DTYPE.itemsize:
-                    return LinkFault("bad_payload", f"telemetry payload {len(f.payload)} bytes, layout {TELEMETRY_DTYPE.itemsize}")
+                payload = telemetry.full_payload(f.payload)
+                if payload is None:
+                    return LinkFault("bad_payload", f"telemetry payload {len(f.payload)} bytes, layout "
+                                     f"{telemetry.TELEMETRY_BASE_DTYPE.itemsize} or {TELEMETRY_DTYPE.itemsize} (current tail)")
                 # raw bytes: decoded in bulk by TelemetryBuffer.take; the tick (first field) times the link
-                return Telemetry(f.seq, f.payload, int.from_bytes(f.payload[:4], "little"))
+                return Telemetry(f.seq, payload, int.from_bytes(payload[:4], "little"))
             if f.type == _BOOT:
                 fields = f.fields()
                 return Boot(int(fields["boot_counter"]), fields)
@@ -212,7 +214,7 @@ class TelemetryBuffer:
         self.counts_per_rev: tuple[float, ...] = DEFAULT_COUNTS_PER_REV
 
     def add(self, ev: Telemetry) -> None:
-        raw: bytes = ev.payload
+        raw: bytes = telemetry.full_payload(ev.payload) or ev.payload
         tick = int.from_bytes(raw[_TICK_OFFSET:_TICK_OFFSET + 4], "little")
         with self._lock:
             if self.last_tick is not None and self.decimation:

@@ -203,7 +203,8 @@ def check_block(block: str, values: dict[str, Any], base: dict[str, Any], where:
         if result.status_name == "TSA_ERR_PARAM":
             rule = f"violates a cross-field rule: {name} {p.PARAM_RULES.get(name, '(see tsa/params.h)')}"
             if name == "telemetry_decimation":
-                pct = p.telemetry_line_percent(merged["tick_period_us"], merged["telemetry_decimation"], merged["baud_code"])
+                pct = p.telemetry_line_percent(merged["tick_period_us"], merged["telemetry_decimation"], merged["baud_code"],
+                                               merged.get("telemetry_current", 0))
                 rule += (f"; tick_period_us = {merged['tick_period_us']}, baud_code = {merged['baud_code']} "
                          f"({p.BAUD_RATES.get(int(merged['baud_code']), '?')} baud) would need {pct:.0f} %")
             rng = ""

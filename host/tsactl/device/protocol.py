@@ -232,13 +232,26 @@ def _prepare(ctype_name: str, values: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+#: messages that may carry an optional tail after their struct (messages.h): TELEMETRY's G2
+#: currents (global telemetry_current); a payload without it unpacks with TSA_TELEMETRY_NONE there
+OPTIONAL_TAILS = {"tsa_msg_telemetry_t": "tsa_msg_telemetry_current_t"}
+
+
 def pack(msg: str | int, **fields: Any) -> bytes:
-    """Payload bytes of a message from field values (unset fields are zero)."""
+    """Payload bytes of a message from field values (unset fields are zero); a message with an
+    optional tail (OPTIONAL_TAILS) gets it when any of the tail's fields is given."""
     name = struct_name(msg)
     if name is None:
         if fields:
             raise ProtocolError(f"message {MSG_NAMES[msg_id(msg)]!r} has an empty payload, got {sorted(fields)}")
         return b""
+    tail = OPTIONAL_TAILS.get(name)
+    if tail:
+        tail_names = {f for f, _ in ffi.typeof(tail).fields}
+        tail_fields = {k: v for k, v in fields.items() if k in tail_names}
+        fields = {k: v for k, v in fields.items() if k not in tail_names}
+        if tail_fields:
+            return pack(msg, **fields) + bytes(ffi.buffer(ffi.new(f"{tail} *", _prepare(tail, tail_fields))))
     _check_fields(name, fields)
     if name in _PACKED_DRIVE and "drive" in fields and not isinstance(fields["drive"], int):
         fields = {**fields, "drive": pack_drive(fields["drive"])}
@@ -250,18 +263,30 @@ def pack(msg: str | int, **fields: Any) -> bytes:
 
 
 def unpack(msg: str | int, payload: bytes) -> dict[str, Any]:
-    """Field dict of a payload; ProtocolError when its size does not match the struct."""
+    """Field dict of a payload; ProtocolError when its size does not match the struct (or the
+    struct and its optional tail)."""
     name = struct_name(msg)
     size = 0 if name is None else ffi.sizeof(name)
-    if len(payload) != size:
+    tail = OPTIONAL_TAILS.get(name or "")
+    tail_size = ffi.sizeof(tail) if tail else 0
+    if len(payload) != size and not (tail and len(payload) == size + tail_size):
         raise ProtocolError(
             f"message {MSG_NAMES[msg_id(msg)]!r} payload is {len(payload)} bytes, its layout needs {size}"
+            + (f" or {size + tail_size} (with its tail)" if tail else "")
         )
     if name is None:
         return {}
     obj = ffi.new(f"{name} *")
     ffi.memmove(obj, payload, size)
     out = cdata_to_dict(obj)
+    if tail:
+        t = ffi.new(f"{tail} *")
+        if len(payload) > size:
+            ffi.memmove(t, payload[size:], tail_size)
+            out.update(cdata_to_dict(t))
+        else:
+            out.update({k: ([int(lib.TSA_TELEMETRY_NONE)] * len(v) if isinstance(v, list) else int(lib.TSA_TELEMETRY_NONE))
+                        for k, v in cdata_to_dict(t).items()})
     if name in _PACKED_DRIVE:
         out["drive"] = unpack_drive(out["drive"])
     return out
@@ -473,15 +498,22 @@ BAUD_RATES: dict[int, int] = {code: int(lib.tsa_params_baud(code)) for code in r
 TELEMETRY_LINE_PERCENT: int = int(lib.TSA_TELEMETRY_LINE_PERCENT)
 
 
-def telemetry_line_percent(tick_period_us: int, decimation: int, baud_code: int) -> float:
+def telemetry_line_percent(tick_period_us: int, decimation: int, baud_code: int, telemetry_current: int = 0) -> float:
     """Percent of the line at ``baud_code`` that telemetry every ``tick_period_us`` x ``decimation``
-    takes (tsa_params_telemetry_line_percent; 0 when off)."""
+    takes, with the G2 current tail when ``telemetry_current`` is set (tsa_params_telemetry_line_percent;
+    0 when off)."""
     out = ffi.new("float *")
-    status = int(lib.tsa_params_telemetry_line_percent(int(tick_period_us), int(decimation), int(baud_code), out))
+    status = int(lib.tsa_params_telemetry_line_percent(int(tick_period_us), int(decimation), int(baud_code),
+                                                       int(bool(telemetry_current)), out))
     if status != 0:
         raise ValueError(f"telemetry_line_percent: {status_name(status)} for tick_period_us={tick_period_us}, "
                          f"baud_code={baud_code} (baud codes: 0 = 1 M, 1 = 500 k, 2 = 250 k)")
     return float(out[0])
+
+
+def telemetry_bytes(telemetry_current: int = 0) -> int:
+    """TELEMETRY payload bytes: tsa_msg_telemetry_t, plus its current tail with ``telemetry_current``."""
+    return int(lib.tsa_params_telemetry_bytes(int(bool(telemetry_current))))
 
 
 def _param_rules() -> dict[str, str]:

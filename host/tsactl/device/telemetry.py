@@ -36,7 +36,33 @@ def struct_dtype(ctype: str) -> np.dtype:
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": p.ffi.sizeof(ctype)})
 
 
-TELEMETRY_DTYPE = struct_dtype("tsa_msg_telemetry_t")
+def _with_tail(base: np.dtype, tail: np.dtype) -> np.dtype:
+    """``base`` followed by ``tail``'s fields (a frame and its optional tail as one record)."""
+    names = list(base.names or ()) + list(tail.names or ())
+    formats = [base.fields[n][0] for n in base.names or ()] + [tail.fields[n][0] for n in tail.names or ()]
+    offsets = [base.fields[n][1] for n in base.names or ()] + [base.itemsize + tail.fields[n][1] for n in tail.names or ()]
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": base.itemsize + tail.itemsize})
+
+
+#: the frame the device always sends (tsa_msg_telemetry_t)
+TELEMETRY_BASE_DTYPE = struct_dtype("tsa_msg_telemetry_t")
+#: its optional tail, sent when the global parameter telemetry_current is set: the G2 currents, mA
+TELEMETRY_CURRENT_DTYPE = struct_dtype("tsa_msg_telemetry_current_t")
+#: every frame as the host keeps it: the base and the current tail (TSA_TELEMETRY_NONE when the
+#: frame came without it: ``full_payload``)
+TELEMETRY_DTYPE = _with_tail(TELEMETRY_BASE_DTYPE, TELEMETRY_CURRENT_DTYPE)
+_NO_CURRENT_TAIL = np.full(1, int(p.lib.TSA_TELEMETRY_NONE), TELEMETRY_CURRENT_DTYPE["current_ma"].base).tobytes() * (
+    TELEMETRY_CURRENT_DTYPE.itemsize // TELEMETRY_CURRENT_DTYPE["current_ma"].base.itemsize)
+
+
+def full_payload(payload: bytes) -> bytes | None:
+    """A TELEMETRY payload in TELEMETRY_DTYPE's layout: a frame without the current tail gets one of
+    TSA_TELEMETRY_NONE; None for a payload of neither size."""
+    if len(payload) == TELEMETRY_DTYPE.itemsize:
+        return payload
+    if len(payload) == TELEMETRY_BASE_DTYPE.itemsize:
+        return payload + _NO_CURRENT_TAIL
+    return None
 #: the device's default counts per output revolution (channel block default)
 DEFAULT_COUNTS_PER_REV: tuple[float, ...] = (float(p.param_defaults("channel")["counts_per_rev"]),) * p.NUM_CHANNELS
 #: fields the generic decoding below turns into user units (the others: tsactl.experiments.decode_field)

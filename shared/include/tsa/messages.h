@@ -22,7 +22,7 @@
 extern "C" {
 #endif
 
-#define TSA_PROTOCOL_VERSION 12 /* what changed in each version: docs/protocol.md "Versions" */
+#define TSA_PROTOCOL_VERSION 13 /* what changed in each version: docs/protocol.md "Versions" */
 #define TSA_NUM_CHANNELS 4
 #define TSA_STREAM_MAX_TICKS 5   /* setpoint rows per STREAM_SETPOINTS frame */
 /* The setpoint ring holds 8-byte slots. A row takes one ("narrow": per channel the change in
@@ -428,6 +428,16 @@ typedef struct {
     uint8_t imu_age_ms;          /* age of that report's sample, ms (255: 255 or more, or none) */
     uint8_t drive;               /* TSA_DRIVE_* of channel c in bits 2c+1..2c (TSA_DRIVE_BITS each) */
 } tsa_msg_telemetry_t;
+
+/* TELEMETRY's optional tail, after tsa_msg_telemetry_t when the global block's telemetry_current
+ * is set: the G2 channels' filtered motor current (the same as MODELS current_ma), mA,
+ * TSA_TELEMETRY_NONE for a channel without a G2 or before its first usable sample. The frame is
+ * then 76 bytes: 85 % of 1 Mbaud at 1 kHz, so 1 kHz telemetry needs decimation 2 with it
+ * (tsa_params_telemetry_fits). */
+typedef struct {
+    int16_t current_ma[4];
+} tsa_msg_telemetry_current_t;
+#define TSA_TELEMETRY_CURRENT_BYTES 8 /* sizeof(tsa_msg_telemetry_current_t), for texts */
 
 typedef struct {
     float sensor_adc0;         /* ADC0 in output units (finger: deg); NaN when off */

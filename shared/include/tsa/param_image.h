@@ -17,7 +17,7 @@ extern "C" {
 #endif
 
 #define TSA_PARAM_IMAGE_MAGIC 0x31415354UL /* "TSA1" in memory order */
-#define TSA_PARAM_IMAGE_VERSION 4 /* 4: channel driver_kind 0 DRV8871, 1 G2, 2 heater; global block with the heater cut-off (44 bytes) */
+#define TSA_PARAM_IMAGE_VERSION 5 /* 5: global telemetry_current and g2_cs_uv_per_a (in the padding: 44 bytes); 4: channel driver_kind 0 DRV8871, 1 G2, 2 heater */
 /* EEPROM addresses (ATmega2560: 4096 bytes, each byte good for about 100,000 writes). */
 #define TSA_EEPROM_BOOT_COUNTER_ADDR 0   /* uint16 counter + uint16 complement: read once, if the ring is empty */
 #define TSA_EEPROM_SLOT_A_ADDR 64

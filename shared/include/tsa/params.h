@@ -90,7 +90,7 @@ typedef struct {
     uint16_t telemetry_decimation; /* telemetry every N ticks, 0 = off */
     uint16_t lease_timeout_ms;     /* no valid frame for this long -> LEASE, each channel's lease_action; 0 = off */
     uint8_t baud_code;             /* TSA_BAUD_*, takes effect after a save and reset */
-    uint8_t reserved;
+    uint8_t telemetry_current;     /* 1: TELEMETRY carries the G2 motor currents (tsa_msg_telemetry_current_t) */
     /* Sensors (firmware/src/sensors.cpp, docs/wiring.md). ADC0 (AVCC = 5 V reference):
      * output = (V - adc0_offset_v) * adc0_units_per_v, e.g. deg of the finger angle. */
     float adc0_offset_v;
@@ -108,7 +108,9 @@ typedef struct {
     float heater_tau_s;
     float heater_cutoff_v;
     uint16_t heater_strain_timeout_ms;
-    uint16_t reserved2;
+    /* Current-sense gain of the G2 drivers (driver_kind 1), microvolts per ampere of the CS line
+     * (pololu.com/docs/0J72: about 20 mV/A; check the rig's board, a reseller gives 40 mV/A). */
+    uint16_t g2_cs_uv_per_a;
 } tsa_params_global_t;
 
 typedef struct {
@@ -202,6 +204,10 @@ tsa_status_t tsa_params_validate(uint8_t block, const void *data, size_t len, ui
 /* The baud rate of a baud code (0 for an unknown code). */
 uint32_t tsa_params_baud(uint8_t baud_code);
 
+/* Range of g2_cs_uv_per_a: 5..65 mV/A (the G2 family's 10, 20 and 40 mV/A boards inside). */
+#define TSA_G2_CS_UV_PER_A_MIN 5000
+#define TSA_G2_CS_UV_PER_A_MAX 65000
+
 /* Telemetry may take at most this share of the device->host line, so command replies always get
  * the rest: with a line full of telemetry the device could never answer again (1 kHz telemetry at
  * 250 kbaud needs 260 %; saved, such a block would lock the host out after every reset). */
@@ -213,14 +219,18 @@ uint32_t tsa_params_baud(uint8_t baud_code);
  * by the device (TSA_ERR_STATE naming it: one adaptive channel per board). */
 #define TSA_PARAM_CHANNEL_SETPOINT_SPACE 11
 #define TSA_TELEMETRY_DECIMATION_MAX 10000
-/* *percent: the share of the line at baud_code (8N1, 10 bits a byte) that a telemetry frame every
- * tick_period_us x decimation takes; 0 for decimation 0 (off). TSA_ERR_RANGE for an unknown baud
- * code or a zero tick period. */
+/* Payload bytes of a TELEMETRY frame: tsa_msg_telemetry_t, and with telemetry_current set its
+ * tail tsa_msg_telemetry_current_t. */
+uint8_t tsa_params_telemetry_bytes(uint8_t telemetry_current);
+/* *percent: the share of the line at baud_code (8N1, 10 bits a byte) that a telemetry frame (with
+ * the current tail when telemetry_current is set) every tick_period_us x decimation takes; 0 for
+ * decimation 0 (off). TSA_ERR_RANGE for an unknown baud code or a zero tick period. */
 tsa_status_t tsa_params_telemetry_line_percent(uint16_t tick_period_us, uint16_t decimation, uint8_t baud_code,
-                                               float *percent);
+                                               uint8_t telemetry_current, float *percent);
 /* TSA_OK when that share is at most TSA_TELEMETRY_LINE_PERCENT (exactly, in integers), TSA_ERR_PARAM
  * when above, TSA_ERR_RANGE for an unknown baud code or a zero tick period. */
-tsa_status_t tsa_params_telemetry_fits(uint16_t tick_period_us, uint16_t decimation, uint8_t baud_code);
+tsa_status_t tsa_params_telemetry_fits(uint16_t tick_period_us, uint16_t decimation, uint8_t baud_code,
+                                       uint8_t telemetry_current);
 
 #ifdef __cplusplus
 }

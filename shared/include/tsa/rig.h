@@ -36,7 +36,7 @@ extern "C" {
  * about 50 mV, only while the bridge drives (not while it brakes: PWM low). Read on ADC(4 + c)
  * against AVCC = 5 V: 4.88 mV = 244 mA per code at full duty. */
 #define TSA_RIG_G2_CS_ADC_FIRST 4     /* channel c's CS line on ADC(4 + c) = PF(4 + c) / A(4 + c) */
-#define TSA_RIG_G2_CS_UV_PER_A 20000  /* microvolts per ampere */
+#define TSA_RIG_G2_CS_UV_PER_A 20000  /* microvolts per ampere: the default of g2_cs_uv_per_a */
 #define TSA_RIG_G2_CS_OFFSET_UV 50000 /* nominal zero-current output (the firmware tracks it) */
 
 /* cffi-skip-begin */
