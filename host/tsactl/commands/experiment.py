@@ -795,6 +795,10 @@ def apply_driver(session: Any, driver: str, kt_Nm_per_A: float | None) -> tuple[
     g2 = int(board.get_params("channel", ch)["driver_kind"]) == int(lib.TSA_DRIVER_G2)
     if not g2:
         return False, None
+    if not int(board.get_params("global")["telemetry_current"]):
+        # the current tail in every telemetry frame: the logs' current_A column (refused, naming
+        # telemetry_decimation, when the line cannot carry it at this tick and decimation)
+        board.set_params("global", {"telemetry_current": 1})
     if kt_Nm_per_A is None and session.sim is not None:
         kt_Nm_per_A = float(session.sim.plant_params(ch - 1)["kt_Nm_per_A"])
     if kt_Nm_per_A is None:
@@ -886,12 +890,17 @@ def characterise_cmd(loads_g: str, max_turns: float | None, rate_rev_s: float, c
             path = rec.write(out_dir / f"characterise_{load:g}g.csv")
             logs.append(str(path))
             t, th, c = _uniform(rec)
+            # the motor current from the log's current_A column (telemetry's G2 current tail)
             current = np.interp(t, rec.time_s, rec.extra["current_A"]) if g2 and "current_A" in rec.extra else None
+            if g2 and current is None:
+                raise ExperimentError(f"{path}: the G2 channel's log has no current_A column (no current in telemetry)")
+            g = session.board.get_params("global")
             rows.append(characterise_trace(t, th, c, load_g=load, length_mm=length_mm, string=label,
                                            cycle_starts_s=np.arange(cycles) * 2 * peak / rate_rev_s,
                                            current_A=current, kt_Nm_per_A=kt,
                                            effort_V=np.interp(t, rec.time_s, rec.effort_V),
-                                           supply_V=float(session.board.get_params("global")["supply_voltage_v"])))
+                                           supply_V=float(g["supply_voltage_v"]),
+                                           cs_V_per_A=float(g["g2_cs_uv_per_a"]) * 1e-6))
             traces.append((t, th, c))
         session.move_to(0.0)
         if session.sim is not None:
@@ -903,6 +912,7 @@ def characterise_cmd(loads_g: str, max_turns: float | None, rate_rev_s: float, c
            "torque": "torque_mNm: load torque by virtual work m g |dC/dtheta| (mN m); current_torque_mNm: Kt x the "
                      "G2's motor current (mN m), NaN without a G2",
            "driver": "g2" if g2 else "drv8871", "kt_Nm_per_A": kt,
+           "current_source": ("the logs' current_A column (telemetry current_ma of the G2 channel, A)" if g2 else None),
            "dissertation": SEED_TEXT, "logs": logs, "plot": str(plot), **report}
     if truth:
         out["simulated_truth"] = {k: truth[k] for k in _TRUTH_KEYS if k in truth}

@@ -77,28 +77,40 @@ def _parse_trajectory(spec: str, channels: tuple[int, ...], seed: int, interpola
 FSR_LOG_COLUMNS = ("fsr1_N", "fsr2_N", "fsr3_N")
 
 
-def log_columns(channels: tuple[int, ...], fsr: bool = False) -> list[str]:
+def log_columns(channels: tuple[int, ...], fsr: bool = False, current: tuple[int, ...] = ()) -> list[str]:
     """The run log's columns; ``fsr``: the FSRs are sampled (sensors_enabled TSA_SENSOR_FSR), the
-    three forces follow the channels' columns."""
+    three forces follow the channels' columns; ``current``: channels whose G2 motor current telemetry
+    carries (telemetry_current), a ``chN_current_A`` column each, last."""
     cols = ["time_s", "tick", "seq"]
     for ch in channels:
         cols += [f"ch{ch}_setpoint_rev", f"ch{ch}_measured_rev", f"ch{ch}_effort_V", f"ch{ch}_faults_flags"]
-    return cols + (list(FSR_LOG_COLUMNS) if fsr else [])
+    return cols + (list(FSR_LOG_COLUMNS) if fsr else []) + [f"ch{ch}_current_A" for ch in current]
 
 
-def telemetry_rows(tlm: dict, channels: tuple[int, ...], tick0: int, tick_period_s: float, fsr: bool = False):
+def current_channels(g: dict, chans: dict[int, dict], channels: tuple[int, ...]) -> tuple[int, ...]:
+    """The run's channels with a G2 driver whose current telemetry carries (telemetry_current set)."""
+    from tsactl.device import protocol as p  # noqa: PLC0415
+
+    if not int(g.get("telemetry_current", 0)):
+        return ()
+    return tuple(ch for ch in channels if int(chans[ch].get("driver_kind", 0)) == int(p.lib.TSA_DRIVER_G2))
+
+
+def telemetry_rows(tlm: dict, channels: tuple[int, ...], tick0: int, tick_period_s: float, fsr: bool = False,
+                   current: tuple[int, ...] = ()):
     import numpy as np  # noqa: PLC0415
 
     from tsactl.device.channels import channel_index  # noqa: PLC0415
 
     idx = [channel_index(c) for c in channels]
     if tlm["tick"].size == 0:
-        return np.empty((0, 3 + 4 * len(channels) + (len(FSR_LOG_COLUMNS) if fsr else 0)))
+        return np.empty((0, 3 + 4 * len(channels) + (len(FSR_LOG_COLUMNS) if fsr else 0) + len(current)))
     t = (tlm["tick"] - tick0) * tick_period_s
     parts = [t[:, None], tlm["tick"][:, None], tlm["seq"][:, None]]
     per_ch = np.stack([tlm["setpoint_rev"][:, idx], tlm["measured_rev"][:, idx], tlm["effort_V"][:, idx],
                        tlm["faults"][:, idx]], axis=2).reshape(len(t), -1)
-    return np.hstack(parts + [per_ch] + ([tlm["fsr_N"]] if fsr else []))
+    amps = [tlm["current_A"][:, [channel_index(c) for c in current]]] if current else []
+    return np.hstack(parts + [per_ch] + ([tlm["fsr_N"]] if fsr else []) + amps)
 
 
 def preflight(board, traj, g: dict, chans: dict[int, dict], *, strict: bool = False) -> dict:
@@ -170,7 +182,13 @@ def execute_run(board, traj, log_path: Path, *, plot: bool, quiet: bool, extra_m
         owner.note(log=str(log_path))
     board.stream_first_tick = None
     fsr = bool(int(g.get("sensors_enabled", 0)) & int(p.lib.TSA_SENSOR_FSR))
-    writer = LogWriter(log_path, log_columns(traj.channels, fsr), meta)
+    current = current_channels(g, chans, traj.channels)
+    g2_silent = [ch for ch in traj.channels if int(chans[ch].get("driver_kind", 0)) == int(p.lib.TSA_DRIVER_G2)
+                 and ch not in current]
+    if g2_silent:
+        click.echo(f"note: channel(s) {', '.join(map(str, g2_silent))} have a G2 driver but telemetry_current is 0: "
+                   "no current column (set it in the parameter file; at 1 ms ticks with telemetry_decimation 2)", err=True)
+    writer = LogWriter(log_path, log_columns(traj.channels, fsr, current), meta)
     done = threading.Event()
 
     held: list = []
@@ -185,7 +203,7 @@ def execute_run(board, traj, log_path: Path, *, plot: bool, quiet: bool, extra_m
                 continue
             zero = (tick0 if first is None else first + 1)
             for chunk in [*held, board.telemetry()]:
-                writer.write_rows(telemetry_rows(chunk, traj.channels, zero, board.tick_period_s, fsr))
+                writer.write_rows(telemetry_rows(chunk, traj.channels, zero, board.tick_period_s, fsr, current))
             held.clear()
             if finished:
                 return

@@ -120,7 +120,8 @@ def check_counts_per_rev(counts_per_rev: Sequence[float]) -> np.ndarray:
 
 
 def decode(rec: np.ndarray, counts_per_rev: np.ndarray | Sequence[float]) -> dict[str, np.ndarray]:
-    """Records of TELEMETRY_DTYPE -> tick (n,), setpoint_rev, measured_rev, effort_V, faults (n, 4).
+    """Records of TELEMETRY_DTYPE -> tick (n,), setpoint_rev, measured_rev, effort_V, faults,
+    current_A (n, 4; the G2 motor currents, NaN without them) and fsr_N (n, 3).
 
     ``counts_per_rev``: (4,) for all records or (n, 4), one row per record (the value in force
     when each frame arrived)."""
@@ -136,7 +137,15 @@ def decode(rec: np.ndarray, counts_per_rev: np.ndarray | Sequence[float]) -> dic
             "measured_rev": rec["measured_counts"].astype(float).reshape(-1, n) / cpr,
             "effort_V": rec["effort_mv"].astype(float).reshape(-1, n) / 1000.0,
             "faults": rec["faults"].astype(np.int64).reshape(-1, n),
-            "fsr_N": np.where(valid[:, None], fsr_force_n(codes), np.nan)}
+            "fsr_N": np.where(valid[:, None], fsr_force_n(codes), np.nan),
+            "current_A": motor_current_A(rec["current_ma"])}
+
+
+def motor_current_A(current_ma: np.ndarray) -> np.ndarray:
+    """Telemetry ``current_ma`` (n, 4) -> amperes, NaN where TSA_TELEMETRY_NONE (no G2, no sample
+    yet, or a frame without the current tail)."""
+    ma = np.asarray(current_ma).reshape(-1, p.NUM_CHANNELS)
+    return np.where(ma == _NONE, np.nan, ma.astype(float) / 1000.0)
 
 
 def drive_states(rec: np.ndarray) -> np.ndarray:

@@ -33,8 +33,10 @@ from tsactl.experiments.session import ExperimentError, FloatArray
 GRAVITY = 9.80665
 PHASES = ("twisting", "coiling")
 QUANTITIES = ("strain_pct", "speed_mm_s", "torque_mNm", "current_torque_mNm")
+#: the G2 current-sense gain the firmware assumes by default (global g2_cs_uv_per_a), V/A
+DEFAULT_CS_V_PER_A = 0.020
 #: one ADC code of the G2 current sense at full duty (5 V / 1024 / 20 mV/A), amperes
-CURRENT_A_PER_CODE = 5.0 / 1024 / 0.020
+CURRENT_A_PER_CODE = 5.0 / 1024 / DEFAULT_CS_V_PER_A
 
 
 @dataclass
@@ -89,10 +91,11 @@ def characterise_trace(time_s: FloatArray, turns: FloatArray, contraction_mm: Fl
                        length_mm: float, cycle_starts_s: FloatArray, string: str = "",
                        window_turns: float = 0.25, current_A: FloatArray | None = None,
                        kt_Nm_per_A: float | None = None, effort_V: FloatArray | None = None,
-                       supply_V: float = 12.0) -> CharacterisationRow:
+                       supply_V: float = 12.0, cs_V_per_A: float = DEFAULT_CS_V_PER_A) -> CharacterisationRow:
     """The row of one load's log (uniform samples; cycle k runs from cycle_starts_s[k] to the next
-    start or the end). With ``current_A`` (the G2 current sense) and ``kt_Nm_per_A`` also the motor
-    torque from current; ``effort_V`` / ``supply_V`` give the duty for its resolution."""
+    start or the end). With ``current_A`` (the G2 current sense: the log's current_A column) and
+    ``kt_Nm_per_A`` also the motor torque from current; ``effort_V`` / ``supply_V`` give the duty
+    for its resolution, one ADC code (5 V / 1024 / ``cs_V_per_A``, the device's g2_cs_uv_per_a) / duty."""
     from tsactl.models import tcs  # noqa: PLC0415
 
     t, th, c = (np.asarray(a, float) for a in (time_s, turns, contraction_mm))
@@ -133,7 +136,7 @@ def characterise_trace(time_s: FloatArray, turns: FloatArray, contraction_mm: Fl
     motor_torque = (running_median(np.abs(cur), half) * kt_Nm_per_A * 1e3 if has_current
                     else np.full(th.size, np.nan))  # mN m
     duty = np.clip(np.abs(eff) / supply_V, 0.05, 1.0)
-    resolution = (kt_Nm_per_A or 0.0) * CURRENT_A_PER_CODE / duty * 1e3
+    resolution = (kt_Nm_per_A or 0.0) * (5.0 / 1024 / cs_V_per_A) / duty * 1e3
     row = CharacterisationRow(string, load_g, length_mm, onset,
                               {q: {ph: [] for ph in PHASES} for q in QUANTITIES},
                               kt_Nm_per_A if has_current else None)

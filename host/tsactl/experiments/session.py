@@ -392,6 +392,9 @@ class TcsSession:
         for name in self.extra_fields:
             values = decode_field(name, tlm[name][keep])
             extra[name] = values[:, c] if values.ndim == 2 else values
+        amps = tlm["current_A"][keep, c] if "current_A" in tlm else np.empty(0)
+        if np.isfinite(amps).any():  # a G2 channel with telemetry_current: its motor current, A
+            extra["current_A"] = amps
         meta["status"] = "interrupted" if result.interrupted else "complete"
         self.run_underruns.append((name, int(result.underruns)))
         rec = Recording(name, t_dev, turns, tlm["setpoint_rev"][keep, c], tlm["effort_V"][keep, c], contraction,
