@@ -20,18 +20,19 @@ def test_the_fault_table_is_the_header_rows() -> None:
     rows = re.findall(r"X\((\w+),\s*(\w+),\s*(0x[0-9A-Fa-f]+),\s*(FLAG|LATCHED),\s*\"([^\"]+)\"\)", HEADER)
     assert [(name, int(bit, 16), kind == "LATCHED", text) for _, name, bit, kind, text in rows] == [
         (f.name, f.value, f.latched, f.text) for f in p.FAULTS]
-    assert [f.value for f in p.FAULTS] == [1 << k for k in range(8)]  # every bit of the byte, once
-    assert {f.name for f in p.FAULTS if f.latched} == {"limit", "stall", "lease", "estop"}
-    assert p.FAULT_BITS["stopping"] == 0x3C and p.FAULT_NAMES[0x20] == "estop"
+    assert [f.value for f in p.FAULTS] == [1 << k for k in range(9)]  # bits 0..8, once each
+    assert {f.name for f in p.FAULTS if f.latched} == {"limit", "stall", "lease", "estop", "driver"}
+    assert p.FAULT_BITS["stopping"] == 0x13C and p.FAULT_NAMES[0x20] == "estop" and p.FAULT_NAMES[0x100] == "driver"
 
 
 def test_fault_names_decode_bits_in_bit_order() -> None:
     assert p.fault_names(0) == []
     assert p.fault_names(0x21) == ["sp_clamped", "estop"]
-    assert p.fault_names(0xFF) == [f.name for f in p.FAULTS]
+    assert p.fault_names(0x1FF) == [f.name for f in p.FAULTS]
     assert p.fault_names(0x12) == ["underrun", "lease"]
+    assert p.fault_names(0x120) == ["estop", "driver"]
     with pytest.raises(ValueError):
-        p.fault_names(0x100)
+        p.fault_names(0x10000)
 
 
 def test_drive_states_and_their_documentation() -> None:

@@ -169,8 +169,9 @@ def test_pack_unpack_round_trip(name: str) -> None:
         return
     rng = random.Random(name)
     values = {f: _random_value(t.type, rng) for f, t in ffi.typeof(sname).fields}
-    if name == "telemetry":  # its drive byte packs four 2-bit states: the host gives them as a list
-        values["drive"] = [rng.randrange(4) for _ in range(p.NUM_CHANNELS)]
+    # packed bytes of four 2-bit states (telemetry drive, status drive and mode): the host gives lists
+    for packed in p._PACKED_DRIVE.get(sname, ()):
+        values[packed] = [rng.randrange(4) for _ in range(p.NUM_CHANNELS)]
     payload = p.pack(name, **values)
     assert len(payload) == ffi.sizeof(sname)
     back = p.unpack(name, payload)

@@ -120,7 +120,7 @@ struct Snapshot {
     uint32_t tick;
     float measured[TSA_NUM_CHANNELS];
     float setpoint[TSA_NUM_CHANNELS];
-    uint8_t faults[TSA_NUM_CHANNELS];
+    uint16_t faults[TSA_NUM_CHANNELS];
     uint8_t mode[TSA_NUM_CHANNELS];
     uint8_t drive[TSA_NUM_CHANNELS];
     uint32_t underruns;

@@ -33,7 +33,7 @@ struct ChannelState {
     int16_t duty;           // applied effort, PWM counts (signed)
     int16_t applied;        // last value written to the bridge (skip identical writes)
     uint16_t stall_count;   // ticks of saturated effort without movement
-    uint8_t faults;
+    uint16_t faults;        // TSA_FAULT_* (16 bits: DRIVER is bit 8)
     uint8_t mode;           // TSA_SP_MODE_*
     uint8_t recovering;     // cleared while beyond a limit: may drive back inside only
     uint8_t output;         // OUT_*: what `applied` means

@@ -61,7 +61,7 @@ tsa_status_t stream_check(uint8_t c, uint8_t space, float value);
 // The Preisach inverse runs only when the value differs from the last one. A row the channel
 // can no longer serve (it left that space, or that model is now bound to another channel) is
 // skipped: TSA_FAULT_MODEL in *faults, the channel holds its last turns target.
-void stream_desired_locked(uint8_t c, uint8_t space, float value, int32_t hold_counts, uint8_t *faults);
+void stream_desired_locked(uint8_t c, uint8_t space, float value, int32_t hold_counts, uint16_t *faults);
 
 // Control tick. Once per tick before the channels: feed the Preisach state with the bound
 // channel's measured position when due (feed_due: telemetry sample tick; telemetry_off: no
@@ -74,13 +74,13 @@ void tick_feed(bool feed_due, bool telemetry_off, int32_t position_counts, float
 // The channels the Preisach and the TCS model are bound to (TSA_NO_FIELD: none; written in
 // atomic blocks): the tick calls into models.cpp only for those.
 extern uint8_t bound_channel[2];
-bool tick_target_bound(uint8_t c, float cpr, int32_t *target, uint8_t *faults);
-inline bool tick_target(uint8_t c, float cpr, int32_t *target, uint8_t *faults)
+bool tick_target_bound(uint8_t c, float cpr, int32_t *target, uint16_t *faults);
+inline bool tick_target(uint8_t c, float cpr, int32_t *target, uint16_t *faults)
 {
     return (c == bound_channel[0] || c == bound_channel[1]) && tick_target_bound(c, cpr, target, faults);
 }
 #else
-inline bool tick_target(uint8_t, float, int32_t *, uint8_t *) { return false; }
+inline bool tick_target(uint8_t, float, int32_t *, uint16_t *) { return false; }
 #endif
 uint8_t hyst_channel();  // TSA_NO_FIELD when no Preisach model is active
 

@@ -38,6 +38,18 @@
 //  - TSA_DRIVER_G2 (Pololu G2 24v13, current.h): PWM on the IN1 pin (output compare, duty =
 //    |effort|; low = the G2 brakes low) and DIR on the IN2 pin (a plain output: high = reverse).
 #define PIN_G2_CS_ADC_FIRST 4
+// A G2 channel's SLP and FLT lines, all on PORTC (Mega D37..D30, nothing else there):
+//  SLP of channel c on PC(c): output, high = awake (the G2 pulls it high when unconnected), low =
+//    asleep, outputs high impedance (a coast); awake while the channel drives or brakes;
+//  FLT of channel c on PC(4 + c): input with the internal pull-up (FLT is open drain), low while
+//    the G2 reports a fault (short circuit / over-current, under-voltage, over-temperature).
+//  ch 0: SLP PC0 (D37)  FLT PC4 (D33)    ch 1: SLP PC1 (D36)  FLT PC5 (D32)
+//  ch 2: SLP PC2 (D35)  FLT PC6 (D31)    ch 3: SLP PC3 (D34)  FLT PC7 (D30)
+#define PIN_G2_PORT PORTC
+#define PIN_G2_PIN PINC
+#define PIN_G2_DDR DDRC
+#define PIN_G2_SLP(c) (c)
+#define PIN_G2_FLT(c) (4 + (c))
 // The timers those pins use, each set up once (fast PWM mode 14, TOP = PWM_TOP).
 #define PIN_PWM_TIMERS(X) X(3) X(4) X(5)
 

@@ -202,13 +202,16 @@ void cmd_get_status(const Payload &)
     hostlink::status_counters(&s);
     s.rx_overruns = uart::overruns();
     s.underruns = snap.underruns;
+    uint8_t mode = 0, drive = 0;
     for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
         s.measured_turns[c] = snap.measured[c];
         s.setpoint_turns[c] = snap.setpoint[c];
         s.faults[c] = snap.faults[c];
-        s.mode[c] = snap.mode[c];
-        s.drive[c] = snap.drive[c];
+        mode |= (uint8_t)(snap.mode[c] << (TSA_DRIVE_BITS * c));
+        drive |= (uint8_t)(snap.drive[c] << (TSA_DRIVE_BITS * c));
     }
+    s.mode = mode;
+    s.drive = drive;
     s.boot_counter = boot_counter;
     control::stream_state(&s.stream_free, &s.stream_rows);  // one snapshot: no tick between them
     s.reset_cause = sysdiag::reset_cause();

@@ -79,7 +79,7 @@ inline void output(uint8_t c, uint8_t how, int16_t duty)
     }
 }
 
-inline void stop(uint8_t c, uint8_t fault, uint8_t how)
+inline void stop(uint8_t c, uint16_t fault, uint8_t how)
 {
     state[c].faults |= fault;
     state[c].duty = 0;
@@ -89,11 +89,11 @@ inline void stop(uint8_t c, uint8_t fault, uint8_t how)
 }
 
 // What stops a channel now, if anything: brake wins over coast (a loaded actuator is held
-// better). Brake: LIMIT, ESTOP, the lease's brake (or its hold ended); coast: STALL, the lease's
+// better). Brake: LIMIT, ESTOP, DRIVER, the lease's brake (or its hold ended); coast: STALL, the lease's
 // coast, a disabled channel. OUT_DRIVE: the position loop runs (a lease-holding channel too).
 inline uint8_t stop_output(const ChannelState &s, const control::ChannelGains &g)
 {
-    if ((s.faults & (TSA_FAULT_LIMIT | TSA_FAULT_ESTOP)) || s.lease_output == OUT_BRAKE) {
+    if ((s.faults & (TSA_FAULT_LIMIT | TSA_FAULT_ESTOP | TSA_FAULT_DRIVER)) || s.lease_output == OUT_BRAKE) {
         return OUT_BRAKE;
     }
     if ((s.faults & TSA_FAULT_STALL) || s.lease_output == OUT_COAST || !g.enabled) {
@@ -325,7 +325,7 @@ p_done:
     }
 
     s.duty = duty;
-    output(c, duty == 0 ? OUT_COAST : OUT_DRIVE, duty);
+    output(c, OUT_DRIVE, duty);  // duty 0: a DRV8871 coasts, a G2 brakes low (awake)
 }
 
 // Setpoint in turns -> counts, clamped to the soft limits (flagged on the channel).
@@ -355,6 +355,15 @@ inline void run_tick(bool catching_up)
         for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
             if (encoder_errors & (1u << c)) {
                 state[c].faults |= TSA_FAULT_ENCODER;
+            }
+        }
+    }
+    // A G2's FLT line low: DRIVER latches and the channel brakes (stop_output)
+    uint8_t driver_faults = motor::g2_faults();
+    if (driver_faults) {
+        for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+            if (driver_faults & (1u << c)) {
+                state[c].faults |= TSA_FAULT_DRIVER;
             }
         }
     }
@@ -590,7 +599,9 @@ void start()
 uint8_t latched_channel(uint8_t mask)
 {
     for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-        if ((mask & (1u << c)) && (state[c].faults & TSA_FAULTS_LATCHED)) {  // one byte: atomic
+        // the tick only sets bits and this loop's own clear_faults clears them: a torn 16-bit
+        // read gives an older or a newer set, either a state the channel was in
+        if ((mask & (1u << c)) && (state[c].faults & TSA_FAULTS_LATCHED)) {
             return c;
         }
     }
@@ -709,9 +720,10 @@ void clear_faults(uint8_t mask, uint8_t keep)
         for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
             ChannelState &s = state[c];
             if (mask & (1u << c)) {
-                uint8_t before = s.faults;
+                uint16_t before = s.faults;
                 bool stopped = stop_output(s, gains[c]) != OUT_DRIVE && (before & TSA_FAULTS_LATCHED);
-                s.faults = (uint8_t)(before & keep);
+                // a driver fault goes with an explicit clear of everything (keep 0) only
+                s.faults = (uint16_t)((before & keep) | (keep != 0 ? (before & TSA_FAULT_DRIVER) : 0u));
                 // A latched adaptive stop goes with an explicit clear of everything (keep 0) only.
                 if (keep == 0 && adaptive::clear_locked(c)) {
                     hold_here_locked(c);  // back under the host, holding here

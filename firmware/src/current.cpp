@@ -2,6 +2,7 @@
 
 #include <util/atomic.h>
 
+#include "motor.h"
 #include "pins.h"
 #include "tsa/messages.h"
 #include "tsa/params.h"
@@ -62,6 +63,10 @@ void on_sample(uint8_t c, uint16_t code, int16_t duty)
 {
     uint8_t bit = (uint8_t)(1u << c);
     uint16_t q4 = (uint16_t)(code << 4);
+    if (!(motor::g2_awake_mask() & bit)) {
+        braked &= (uint8_t)~bit;  // asleep: the CS line says nothing about the offset
+        return;
+    }
     if (duty == 0) {
         // braking: the CS line sits at its offset once the filter has settled
         if (braked & bit) {

@@ -331,7 +331,7 @@ static inline uint32_t float_bits(float v)
     return b;
 }
 
-void stream_desired_locked(uint8_t c, uint8_t sp, float value, int32_t hold_counts, uint8_t *faults)
+void stream_desired_locked(uint8_t c, uint8_t sp, float value, int32_t hold_counts, uint16_t *faults)
 {
     if (space[c] != sp || !accepts(c, sp)) {
         *faults |= TSA_FAULT_MODEL;  // appended in a space the channel has left: not served
@@ -446,7 +446,7 @@ static tsa_status_t hyst_inverse_counts(float cpr, int32_t *counts)
     return st;
 }
 
-bool tick_target_bound(uint8_t c, float cpr, int32_t *target, uint8_t *faults)
+bool tick_target_bound(uint8_t c, float cpr, int32_t *target, uint16_t *faults)
 {
     if (c == hyst.channel && space[c] == TSA_SPACE_HYSTERETIC) {
         if (!hyst.has_desired) {
@@ -562,7 +562,7 @@ bool accepts(uint8_t, uint8_t) { return false; }
 void set_desired_locked(uint8_t, float, int32_t) {}
 void forget_locked(uint8_t) {}
 tsa_status_t stream_check(uint8_t, uint8_t, float) { return TSA_ERR_STATE; }
-void stream_desired_locked(uint8_t, uint8_t, float, int32_t, uint8_t *faults) { *faults |= TSA_FAULT_MODEL; }
+void stream_desired_locked(uint8_t, uint8_t, float, int32_t, uint16_t *faults) { *faults |= TSA_FAULT_MODEL; }
 void tick_feed(bool, bool, int32_t, float) {}
 uint8_t hyst_channel() { return TSA_NO_FIELD; }
 

@@ -43,6 +43,21 @@ __attribute__((always_inline)) inline void pin_pwm(volatile uint8_t &tccra, uint
         break;
 
 uint8_t g2_channels;  // bit c: channel c drives a G2 (PWM on IN1's pin, DIR on IN2's)
+uint8_t g2_awake;     // bit c: the G2 of channel c is awake (its SLP line high)
+uint8_t g2_awake_seen;  // g2_awake at the previous g2_faults: awake a whole tick
+
+// SLP of a G2 channel (interrupts off): high wakes the driver, low puts it to sleep (coast).
+void set_sleep_locked(uint8_t channel, bool awake)
+{
+    uint8_t bit = (uint8_t)(1u << channel);
+    if (awake) {
+        PIN_G2_PORT |= (uint8_t)_BV(PIN_G2_SLP(channel));
+        g2_awake |= bit;
+    } else {
+        PIN_G2_PORT &= (uint8_t)~_BV(PIN_G2_SLP(channel));
+        g2_awake &= (uint8_t)~bit;
+    }
+}
 
 void set_inputs(uint8_t channel, uint16_t in1, uint16_t in2)
 {
@@ -85,14 +100,14 @@ void init()
 }
 
 // A G2 channel: PWM = |duty| on the IN1 pin, DIR on the IN2 pin held as a level (PWM_TOP + 1:
-// always high). PWM 0 brakes low (the G2 has no coast without its SLP line).
+// always high). PWM 0 brakes low while the driver is awake; asleep (SLP low) it coasts.
 #define FW_G2_LEVEL(ch, t1, u1, p1, b1, t2, u2, p2, b2)              \
     case ch:                                                         \
         pin_level(TCCR##t2##A, COM##t2##u2##1, PORT##p2, b2, reverse); \
         pin_pwm(TCCR##t1##A, COM##t1##u1##1, OCR##t1##u1, PORT##p1, b1, pwm); \
         break;
 
-void set_g2(uint8_t channel, uint16_t pwm, bool reverse)
+void set_g2(uint8_t channel, uint16_t pwm, bool reverse, bool awake)
 {
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
@@ -101,13 +116,14 @@ void set_g2(uint8_t channel, uint16_t pwm, bool reverse)
         default:
             break;
         }
+        set_sleep_locked(channel, awake);  // after PWM and DIR: the driver wakes to their levels
     }
 }
 
 void drive(uint8_t channel, int16_t duty)
 {
     if (channel < TSA_NUM_CHANNELS && (g2_channels & (1u << channel))) {
-        set_g2(channel, (uint16_t)(duty >= 0 ? duty : -duty), duty < 0);
+        set_g2(channel, (uint16_t)(duty >= 0 ? duty : -duty), duty < 0, true);  // duty 0: brakes low
         return;
     }
     if (duty >= 0) {
@@ -120,7 +136,7 @@ void drive(uint8_t channel, int16_t duty)
 void coast(uint8_t channel)
 {
     if (channel < TSA_NUM_CHANNELS && (g2_channels & (1u << channel))) {
-        set_g2(channel, 0, false);  // PWM low: the G2 brakes low
+        set_g2(channel, 0, false, false);  // asleep: its outputs high impedance
         return;
     }
     set_inputs(channel, 0, 0);
@@ -129,7 +145,7 @@ void coast(uint8_t channel)
 void brake(uint8_t channel)
 {
     if (channel < TSA_NUM_CHANNELS && (g2_channels & (1u << channel))) {
-        set_g2(channel, 0, false);
+        set_g2(channel, 0, false, true);  // awake, PWM low: the G2 brakes low
         return;
     }
     set_inputs(channel, PWM_TOP + 1u, PWM_TOP + 1u);
@@ -147,8 +163,39 @@ void set_driver(uint8_t channel, uint8_t driver)
         return;
     }
     set_inputs(channel, 0, 0);  // both lines low before the pins change meaning
-    g2_channels = (uint8_t)((g2_channels & ~bit) | now);
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        g2_channels = (uint8_t)((g2_channels & ~bit) | now);
+        uint8_t slp = (uint8_t)_BV(PIN_G2_SLP(channel)), flt = (uint8_t)_BV(PIN_G2_FLT(channel));
+        set_sleep_locked(channel, false);
+        g2_awake_seen &= (uint8_t)~bit;
+        if (now) {
+            PIN_G2_DDR |= slp;                    // SLP driven low: asleep until the first drive or brake
+            PIN_G2_DDR &= (uint8_t)~flt;
+            PIN_G2_PORT |= flt;                   // FLT: input with the pull-up (open drain)
+        } else {
+            PIN_G2_DDR &= (uint8_t)~(slp | flt);  // both lines back to plain inputs
+            PIN_G2_PORT &= (uint8_t)~flt;
+        }
+    }
 }
+
+uint8_t g2_faults()
+{
+    uint8_t low = 0;
+    uint8_t pins = PIN_G2_PIN;
+    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+        if (!(pins & _BV(PIN_G2_FLT(c)))) {
+            low |= (uint8_t)(1u << c);
+        }
+    }
+    // awake now and at the previous tick: a driver just woken gets a tick to settle its FLT line
+    uint8_t faulted = (uint8_t)(low & g2_channels & g2_awake & g2_awake_seen);
+    g2_awake_seen = g2_awake;
+    return faulted;
+}
+
+uint8_t g2_awake_mask() { return (uint8_t)(g2_awake & g2_channels); }
 
 void coast_all()
 {

@@ -58,7 +58,7 @@ __attribute__((noinline)) void build_telemetry(tsa_msg_telemetry_t *out)  // its
         // |duty| <= 800, mv_per_duty_q16 <= 37.5 mV x 65536 (30 V): the product fits 32 bits,
         // and >> 16 is a byte move
         *mv++ = (int16_t)(((int32_t)s->duty * g->mv_per_duty_q16 + 0x8000L) >> 16);
-        *faults++ = s->faults;
+        *faults++ = (uint8_t)s->faults;  // bits 0-7 (STATUS carries DRIVER)
         drive |= (uint8_t)(s->drive << (TSA_DRIVE_BITS * c));
     }
     t.drive = drive;

@@ -14,6 +14,7 @@
 /* ATmega2560 data-space addresses (avr-libc iomxx0_1.h: _SFR_IO8(x) is x + 0x20). */
 enum {
     A_PINB = 0x23, A_DDRB = 0x24, A_PORTB = 0x25,
+    A_PINC = 0x26, A_DDRC = 0x27, A_PORTC = 0x28,
     A_DDRE = 0x2D, A_PORTE = 0x2E,
     A_MCUSR = 0x54,
     A_TCCR3A = 0x90, A_TCCR3B = 0x91, A_ICR3 = 0x96, A_OCR3A = 0x98, A_OCR3B = 0x9A, A_OCR3C = 0x9C,
@@ -42,7 +43,8 @@ static const char *const plant_truth_names[] = {
 };
 _Static_assert(sizeof plant_truth_names / sizeof plant_truth_names[0] == PLANT_TRUTH_COUNT,
                "every PLANT_TRUTH_* value has a name");
-static const char *const board_own_truth_names[BOARD_OWN_TRUTH] = {"volts", "count", "duty_in1", "duty_in2", "current_A"};
+static const char *const board_own_truth_names[BOARD_OWN_TRUTH] = {"volts", "count", "duty_in1", "duty_in2", "current_A",
+                                                                    "g2_awake"};
 
 const char *board_truth_channel_field(int j) {
     if (j < 0 || j >= BOARD_TRUTH_PER_CHANNEL) return NULL;
@@ -76,12 +78,17 @@ static const pwm_pin_t pin_map_in2[BOARD_CHANNELS] = {
 /* Encoder of channel i: A on PB(2i), B on PB(2i + 1). */
 #define ENCODER_PIN_A(i) (2 * (i))
 #define ENCODER_PIN_B(i) (2 * (i) + 1)
+/* A G2 on channel i: SLP on PC(i), FLT on PC(4 + i). */
+#define G2_PIN_SLP(i) (i)
+#define G2_PIN_FLT(i) (4 + (i))
 
 void board_print_pin_map(FILE *out) {
     fprintf(out, "{\"channels\": [");
     for (int i = 0; i < BOARD_CHANNELS; i++) {
-        fprintf(out, "%s{\"in1\": \"%s\", \"in2\": \"%s\", \"encoder_a\": \"PB%d\", \"encoder_b\": \"PB%d\"}",
-                i ? ", " : "", pin_map_in1[i].name, pin_map_in2[i].name, ENCODER_PIN_A(i), ENCODER_PIN_B(i));
+        fprintf(out, "%s{\"in1\": \"%s\", \"in2\": \"%s\", \"encoder_a\": \"PB%d\", \"encoder_b\": \"PB%d\", "
+                "\"g2_slp\": \"PC%d\", \"g2_flt\": \"PC%d\"}",
+                i ? ", " : "", pin_map_in1[i].name, pin_map_in2[i].name, ENCODER_PIN_A(i), ENCODER_PIN_B(i),
+                G2_PIN_SLP(i), G2_PIN_FLT(i));
     }
     fprintf(out, "]}\n");
 }
@@ -235,7 +242,10 @@ static void channel_read_bridge(channel_t *c) {
     c->duty1 = board_pin_duty(b, &c->in1);
     c->duty2 = board_pin_duty(b, &c->in2);
     if (c->g2.driver == DRIVER_G2) {
-        driver_g2_bridge(&c->g2, c->duty1, c->duty2, b->supply_V, &c->volts, &c->bridge_mode);
+        /* SLP: an output pin at its PORT level; an input is pulled high on the G2 (awake) */
+        uint8_t slp = (uint8_t)(1u << G2_PIN_SLP(c->index));
+        int awake = !(b->avr->data[A_DDRC] & slp) || (b->avr->data[A_PORTC] & slp);
+        driver_g2_bridge(&c->g2, c->duty1, c->duty2, awake, b->supply_V, &c->volts, &c->bridge_mode);
         return;
     }
     c->volts = (c->duty1 - c->duty2) * b->supply_V;
@@ -295,6 +305,11 @@ static avr_cycle_count_t plant_step_timer(avr_t *avr, avr_cycle_count_t when, vo
             c->ops->step(c->plant, c->volts, c->bridge_mode, dt);
         }
         driver_g2_step(&c->g2, channel_current_A(c), dt);
+        int flt = driver_g2_flt_level(&c->g2);
+        if (flt != c->flt_level) {
+            c->flt_level = flt;
+            avr_raise_irq(c->flt_irq, (uint32_t)flt);
+        }
         double p1 = channel_position_counts(c);
         /* The step integrated [when, when + step]: its edges fall inside that interval. */
         encoder_set_segment(c, when, b->step_cycles, p0, p1);
@@ -319,6 +334,7 @@ static void board_core_reset(avr_t *avr) {
 void board_after_reset(board_t *b) {
     if (b->avr->data[A_MCUSR] & MCUSR_WDRF) b->watchdog_resets++;
     board_restore_encoder_pins(b);
+    for (int i = 0; i < BOARD_CHANNELS; i++) b->ch[i].flt_level = -1; /* raised again at the next step */
 }
 
 void board_init(board_t *b, avr_t *avr) {
@@ -344,6 +360,8 @@ void board_init(board_t *b, avr_t *avr) {
         c->enc.pin_b = (uint8_t)ENCODER_PIN_B(i);
         c->enc.irq_a = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('B'), c->enc.pin_a);
         c->enc.irq_b = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('B'), c->enc.pin_b);
+        c->flt_irq = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('C'), G2_PIN_FLT(i));
+        c->flt_level = -1;
     }
     static const char *trace_names[2 * BOARD_CHANNELS] = {
         "8>ch0_in1_duty", "8>ch0_in2_duty", "8>ch1_in1_duty", "8>ch1_in2_duty",
@@ -442,6 +460,7 @@ void board_truth_sample(board_t *b) {
         rec[k++] = c->duty1;
         rec[k++] = c->duty2;
         rec[k++] = channel_current_A(c);
+        rec[k++] = c->g2.driver == DRIVER_G2 ? (double)c->g2.awake : NAN;
         for (int j = PLANT_TRUTH_ANGLE_DEG; j < PLANT_TRUTH_COUNT; j++) rec[k++] = t[j];
     }
     if (b->truth_bin) fwrite(rec, sizeof rec[0], BOARD_TRUTH_FIELDS, b->truth_bin);

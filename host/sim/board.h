@@ -53,6 +53,8 @@ typedef struct {
     pwm_pin_t in1, in2;
     driver_g2_t g2;                /* the driver on the pins: DRV8871 (default) or a Pololu G2 */
     encoder_t enc;
+    avr_irq_t *flt_irq;            /* the G2's FLT line, PC(4 + c) */
+    int flt_level;                 /* its level as last raised (-1: never) */
     double duty1, duty2, volts;    /* last bridge reading */
     int bridge_mode;
     /* a forced-speed move that ends at a target angle (NaN: none), see board_plan_stop */
@@ -84,18 +86,19 @@ typedef struct board {
 } board_t;
 
 /* Truth record layout (all float64): t_s, then for each channel the plant's mechanical values
- * (PLANT_TRUTH_TURNS .. PLANT_TRUTH_FORCE_N), the board's own five (volts, count, duty_in1,
- * duty_in2, current_A: the motor current, NaN for a plant without a motor), then the plant's sensed values (PLANT_TRUTH_ANGLE_DEG ..). The names come from
+ * (PLANT_TRUTH_TURNS .. PLANT_TRUTH_FORCE_N), the board's own six (volts, count, duty_in1,
+ * duty_in2, current_A: the motor current, NaN for a plant without a motor; g2_awake: 1 while a
+ * G2 channel's SLP line is high, 0 asleep, NaN for a DRV8871), then the plant's sensed values (PLANT_TRUTH_ANGLE_DEG ..). The names come from
  * board_truth_channel_field; the host reads them from the info reply (truth_fields). */
-#define BOARD_OWN_TRUTH 5
+#define BOARD_OWN_TRUTH 6
 #define BOARD_TRUTH_PER_CHANNEL (PLANT_TRUTH_COUNT + BOARD_OWN_TRUTH)
 #define BOARD_TRUTH_FIELDS (1 + BOARD_CHANNELS * BOARD_TRUTH_PER_CHANNEL)
 /* Name of field j (0 .. BOARD_TRUTH_PER_CHANNEL - 1) of a channel's part of the record. */
 const char *board_truth_channel_field(int j);
 
 void board_init(board_t *b, avr_t *avr);
-/* The pin map as JSON: per channel the IN1 / IN2 output-compare pins ("OC3A/PE3") and the
- * encoder lines ("PB0"). */
+/* The pin map as JSON: per channel the IN1 / IN2 output-compare pins ("OC3A/PE3"), the
+ * encoder lines ("PB0") and the G2's SLP and FLT lines ("PC0", "PC4"). */
 void board_print_pin_map(FILE *out);
 /* Starts the plant-step timer; call after the firmware is loaded. */
 void board_start(board_t *b);

@@ -24,6 +24,7 @@ int driver_g2_param_table(driver_g2_t *g, plant_param_t *out, int max) {
         {"cs_offset_V", &g->cs_offset_V, 0, 1, "G2: current-sense output at zero current (about 0.050 V)"},
         {"cs_noise_V", &g->cs_noise_V, 0, 1, "G2: Gaussian noise on the CS line at each ADC sample (standard deviation)"},
         {"cs_tau_s", &g->cs_tau_s, 1e-6, 1, "G2: time constant of the RC filter on the CS line"},
+        {"flt", &g->flt, 0, 1, "G2: 1 asserts a driver fault: FLT (PC(4+c)) low, the outputs off (coast) until 0"},
     };
     int n = (int)(sizeof table / sizeof table[0]);
     if (n > max) n = max;
@@ -31,17 +32,26 @@ int driver_g2_param_table(driver_g2_t *g, plant_param_t *out, int max) {
     return n;
 }
 
-void driver_g2_bridge(driver_g2_t *g, double duty_pwm, double duty_dir, double supply_V, double *volts, int *mode) {
-    g->pwm_duty = duty_pwm;
+void driver_g2_bridge(driver_g2_t *g, double duty_pwm, double duty_dir, int awake, double supply_V, double *volts, int *mode) {
+    g->awake = awake;
     g->dir = duty_dir >= 0.5 ? -1.0 : 1.0;
+    if (!awake || g->flt != 0.0) {
+        g->pwm_duty = 0.0;  /* outputs high impedance: nothing driven, nothing sensed */
+        *volts = 0.0;
+        *mode = BRIDGE_COAST;
+        return;
+    }
+    g->pwm_duty = duty_pwm;
     *volts = g->dir * duty_pwm * supply_V;
     *mode = duty_pwm > 0.0 ? BRIDGE_DRIVE : BRIDGE_BRAKE;
 }
 
+int driver_g2_flt_level(const driver_g2_t *g) { return g->driver == DRIVER_G2 && g->flt != 0.0 ? 0 : 1; }
+
 void driver_g2_step(driver_g2_t *g, double current_A, double dt_s) {
     g->current_A = current_A;
     double sensed = isnan(current_A) ? 0.0 : fmax(0.0, current_A * g->dir);
-    double target = g->cs_offset_V + g->cs_V_per_A * sensed * g->pwm_duty;
+    double target = g->awake ? g->cs_offset_V + g->cs_V_per_A * sensed * g->pwm_duty : 0.0;
     g->line_V += (target - g->line_V) * -expm1(-dt_s / g->cs_tau_s);
 }
 

@@ -100,11 +100,11 @@ tsa_status_t tsa_msg_desc_get(uint8_t index, tsa_msg_desc_t *out)
 #define TSA_TEXT_(text) (text)
 #endif
 
-#define TSA_FAULT_DESC_ROW_(NAME, name, bit, kind, text) {#name, TSA_TEXT_(text), (bit), TSA_FAULT_KIND_##kind, {0, 0}},
+#define TSA_FAULT_DESC_ROW_(NAME, name, bit, kind, text) {#name, TSA_TEXT_(text), (bit), TSA_FAULT_KIND_##kind, 0},
 #define TSA_FAULT_CHECK_ROW_(NAME, name, bit, kind, text) \
-    _Static_assert((bit) != 0 && ((bit) & ((bit) - 1)) == 0 && (bit) <= 0x80, #NAME ": one bit of a byte");
+    _Static_assert((bit) != 0 && ((bit) & ((bit) - 1)) == 0 && (bit) <= 0x8000, #NAME ": one bit of 16");
 TSA_FAULTS(TSA_FAULT_CHECK_ROW_)
-#define TSA_DRIVE_DESC_ROW_(NAME, name, value, text) {#name, TSA_TEXT_(text), (value), 0, {0, 0}},
+#define TSA_DRIVE_DESC_ROW_(NAME, name, value, text) {#name, TSA_TEXT_(text), (value), 0, 0},
 #define TSA_DRIVE_INDEX_ROW_(NAME, name, value, text) TSA_DRIVE_INDEX_##NAME,
 enum { TSA_DRIVE_STATES(TSA_DRIVE_INDEX_ROW_) TSA_DRIVE_COUNT_ };
 #define TSA_DRIVE_CHECK_ROW_(NAME, name, value, text) \

@@ -505,8 +505,13 @@ class Board:
         """Clear the faults of ``channels`` except those named in ``keep`` (``protocol.FAULT_BITS``
         names). Without ``keep`` the latched ones go too (e-stop, limit, stall): the explicit clear
         of ``tsactl stop --clear``. A host taking over after its lease expired keeps ("limit",
-        "stall", "estop"): prepare_to_move."""
-        self._request("clear_faults", mask=channel_mask(channels), keep=sum(p.FAULT_BITS[name] for name in set(keep)))
+        "stall", "estop"): prepare_to_move. The keep byte holds bits 0-7; "driver" (bit 8) stays
+        whenever anything is kept (the device clears it only with keep 0)."""
+        bits = sum(p.FAULT_BITS[name] for name in set(keep))
+        if bits & ~0xFF and not bits & 0xFF:
+            raise ValueError(f"keep {sorted(set(keep))}: the driver fault stays only beside a kept bit 0-7 "
+                             "(the device clears it with keep 0)")
+        self._request("clear_faults", mask=channel_mask(channels), keep=bits & 0xFF)
 
     def flush(self) -> None:
         """Empty the device's setpoint ring: channels that stream hold where they are (their

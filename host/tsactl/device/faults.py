@@ -2,7 +2,7 @@
 a new command may clear by itself.
 
 A run, a move or a hold starts only when none of its channels has a fault in ``NEEDS_CLEAR``:
-an e-stop, a soft limit passed by the measured position, a stall. Those have a cause on the rig
+an e-stop, a soft limit passed by the measured position, a stall, a G2 driver's fault line. Those have a cause on the rig
 that a person looks at first, so only an explicit ``tsactl stop --clear`` (``Board.clear_faults``)
 clears them. ``lease`` means the last host went away: the host starting the command takes the
 lease over and clears it, with the flags of the last command (``sp_clamped``, ``underrun``,
@@ -17,13 +17,13 @@ from tsactl.device import protocol as p
 
 #: every fault bit by name, lowest bit first (tsa/messages.h TSA_FAULTS, through protocol.FAULTS)
 BITS: dict[str, int] = {f.name: f.value for f in p.FAULTS}
-#: the firmware's latched faults, that turn a channel's output off (LIMIT | STALL | LEASE | ESTOP)
+#: the firmware's latched faults, that turn a channel's output off (LIMIT | STALL | LEASE | ESTOP | DRIVER)
 STOPPING: int = sum(f.value for f in p.FAULTS if f.latched)
 #: latched faults that only an explicit clear (tsactl stop --clear, Board.clear_faults) may clear:
 #: every latched one but the lease expiry
 NEEDS_CLEAR: int = sum(f.value for f in p.FAULTS if f.latched and f.name != "lease")
 #: what a command that moves channels clears on them when nothing in NEEDS_CLEAR is set
-CLEARED_BY_A_NEW_COMMAND: int = 0xFF & ~NEEDS_CLEAR
+CLEARED_BY_A_NEW_COMMAND: int = 0xFFFF & ~NEEDS_CLEAR
 
 
 def names(bits: int) -> list[str]:

@@ -121,8 +121,8 @@ DRIVE_NAMES: dict[int, str] = {d.value: d.name for d in DRIVE_STATES}
 
 def fault_names(bits: int) -> list[str]:
     """The names of the fault bits set in ``bits``, in bit order (``0x21`` -> ["sp_clamped", "estop"])."""
-    if not 0 <= int(bits) <= 0xFF:
-        raise ValueError(f"fault bits are one byte, got {bits!r}")
+    if not 0 <= int(bits) <= 0xFFFF:
+        raise ValueError(f"fault bits are 16 bits, got {bits!r}")
     return [f.name for f in FAULTS if int(bits) & f.value]
 
 
@@ -132,8 +132,9 @@ def drive_name(value: int) -> str:
 
 
 DRIVE_BITS: int = int(lib.TSA_DRIVE_BITS)
-#: messages whose ``drive`` field packs the channels' states into one byte (DRIVE_BITS each)
-_PACKED_DRIVE = {"tsa_msg_telemetry_t"}
+#: per message, its fields that pack the four channels' states into one byte (DRIVE_BITS each):
+#: the host gives and gets them as lists of four
+_PACKED_DRIVE = {"tsa_msg_telemetry_t": ("drive",), "tsa_msg_status_t": ("drive", "mode")}
 
 
 def unpack_drive(packed: int) -> list[int]:
@@ -253,8 +254,9 @@ def pack(msg: str | int, **fields: Any) -> bytes:
         if tail_fields:
             return pack(msg, **fields) + bytes(ffi.buffer(ffi.new(f"{tail} *", _prepare(tail, tail_fields))))
     _check_fields(name, fields)
-    if name in _PACKED_DRIVE and "drive" in fields and not isinstance(fields["drive"], int):
-        fields = {**fields, "drive": pack_drive(fields["drive"])}
+    for packed in _PACKED_DRIVE.get(name, ()):
+        if packed in fields and not isinstance(fields[packed], int):
+            fields = {**fields, packed: pack_drive(fields[packed])}
     try:
         obj = ffi.new(f"{name} *", _prepare(name, fields))
     except (TypeError, ValueError, OverflowError, IndexError) as exc:
@@ -287,8 +289,8 @@ def unpack(msg: str | int, payload: bytes) -> dict[str, Any]:
         else:
             out.update({k: ([int(lib.TSA_TELEMETRY_NONE)] * len(v) if isinstance(v, list) else int(lib.TSA_TELEMETRY_NONE))
                         for k, v in cdata_to_dict(t).items()})
-    if name in _PACKED_DRIVE:
-        out["drive"] = unpack_drive(out["drive"])
+    for packed in _PACKED_DRIVE.get(name, ()):
+        out[packed] = unpack_drive(out[packed])
     return out
 
 

@@ -162,12 +162,12 @@ tsa_status_t tsa_msg_desc_get(uint8_t index, tsa_msg_desc_t *out);
 #define TSA_FAULT_KIND_FLAG 0
 #define TSA_FAULT_KIND_LATCHED 1
 
-/* TELEMETRY packs the four channels' drive states into one byte, TSA_DRIVE_BITS per channel
- * (STATUS carries them a byte each). */
+/* TELEMETRY and STATUS pack the four channels' drive states into one byte, TSA_DRIVE_BITS per
+ * channel (STATUS its setpoint modes too). */
 #define TSA_DRIVE_BITS 2
 
 /* cffi-skip-begin */
-/* Channel fault bits (STATUS / TELEMETRY faults), once: X(NAME, name, bit, kind, text). The bit is
+/* Channel fault bits (STATUS faults, 16 bits; TELEMETRY faults: bits 0-7), once: X(NAME, name, bit, kind, text). The bit is
  * TSA_FAULT_<NAME>; kind LATCHED: the fault takes the channel out of the host's control until
  * CLEAR_FAULTS (what it does: text), FLAG: a report, the channel carries on. Every bit stays set
  * until CLEAR_FAULTS. The host reads names and texts through tsa_fault_desc_get. */
@@ -179,11 +179,12 @@ tsa_status_t tsa_msg_desc_get(uint8_t index, tsa_msg_desc_t *out);
     X(LEASE,      lease,      0x10, LATCHED, "no valid frame within lease_timeout_ms: the channel's lease_action (hold, then brake; brake; coast)") \
     X(ESTOP,      estop,      0x20, LATCHED, "e-stop command: braked") \
     X(ENCODER,    encoder,    0x40, FLAG,    "an impossible quadrature transition: encoder counts were lost") \
-    X(MODEL,      model,      0x80, FLAG,    "the model could not serve the setpoint (no model, or outside it): holding the last turns target")
+    X(MODEL,      model,      0x80, FLAG,    "the model could not serve the setpoint (no model, or outside it): holding the last turns target") \
+    X(DRIVER,     driver,     0x100, LATCHED, "a Pololu G2's FLT line reported a driver fault (short circuit or over-current, under-voltage, over-temperature): braked; only CLEAR_FAULTS with keep 0 clears it (STATUS; TELEMETRY's one-byte faults carry bits 0-7, the channel shows braked)")
 #define TSA_FAULT_ROW_(NAME, name, bit, kind, text) TSA_FAULT_##NAME = (bit),
 enum { TSA_FAULTS(TSA_FAULT_ROW_) };
 #define TSA_FAULT_LATCHED_ROW_(NAME, name, bit, kind, text) | (TSA_FAULT_KIND_##kind ? (bit) : 0)
-/* The latched faults: LIMIT | STALL | LEASE | ESTOP. */
+/* The latched faults: LIMIT | STALL | LEASE | ESTOP | DRIVER. */
 enum { TSA_FAULTS_LATCHED = 0 TSA_FAULTS(TSA_FAULT_LATCHED_ROW_) };
 
 /* What drives a channel's bridge (STATUS / TELEMETRY drive), once: X(NAME, name, value, text). */
@@ -200,9 +201,9 @@ enum { TSA_DRIVE_STATES(TSA_DRIVE_ROW_) };
 typedef struct {
     const char *name;  /* lower case: "sp_clamped", "holding" */
     const char *text;  /* what it means (NULL on the AVR) */
-    uint8_t value;     /* the bit (faults) or the value (drive states) */
+    uint16_t value;    /* the bit (faults) or the value (drive states) */
     uint8_t kind;      /* faults: TSA_FAULT_KIND_*; drive states: 0 */
-    uint8_t reserved[2];
+    uint8_t reserved;
 } tsa_code_desc_t;
 
 uint8_t tsa_fault_count(void);
@@ -313,9 +314,10 @@ typedef struct {
     float setpoint_turns[4];
     uint16_t boot_counter;
     uint16_t stream_free;
-    uint8_t faults[4];          /* TSA_FAULT_* per channel */
-    uint8_t mode[4];            /* TSA_SP_MODE_* per channel */
-    uint8_t drive[4];           /* TSA_DRIVE_* per channel: running, holding on its own, braked, coasting */
+    uint16_t faults[4];         /* TSA_FAULT_* per channel (16 bits: DRIVER is bit 8) */
+    uint8_t mode;               /* TSA_SP_MODE_* of channel c in bits 2c+1..2c (TSA_DRIVE_BITS each) */
+    uint8_t drive;              /* TSA_DRIVE_* of channel c in bits 2c+1..2c: running, holding on its own, braked, coasting */
+    uint8_t reserved_status[2];
     uint8_t reset_cause;
     uint8_t param_source;
     uint8_t eeprom_busy;        /* a SAVE_PARAMS is being written */
@@ -371,8 +373,9 @@ typedef struct {
 
 typedef struct {
     uint8_t mask;      /* channels whose faults are cleared */
-    uint8_t keep;      /* fault bits left set (0: clear all): a host taking over after its lease
-                        * expired clears LEASE and the flags but keeps LIMIT | STALL | ESTOP */
+    uint8_t keep;      /* fault bits 0-7 left set (0: clear all): a host taking over after its lease
+                        * expired clears LEASE and the flags but keeps LIMIT | STALL | ESTOP;
+                        * DRIVER (bit 8) stays unless keep is 0 */
 } tsa_msg_clear_faults_t;
 
 typedef struct {
@@ -405,7 +408,7 @@ typedef struct {
     int32_t setpoint_counts[4];  /* the tick's setpoint after clamping, encoder counts */
     int32_t measured_counts[4];  /* encoder position, counts (32-bit: 25 rev x 2,500 > 2^16) */
     int16_t effort_mv[4];        /* applied effort, signed millivolts */
-    uint8_t faults[4];
+    uint8_t faults[4];           /* TSA_FAULT_* bits 0-7 (STATUS has all of them) */
     /* Sampled in the telemetry tick, compact (hundredths in 16 bits); full precision and more
      * in MODELS (GET_MODELS). */
     int16_t sensor_adc0_centi;   /* ADC0 through its transfer function, 0.01 output units (deg) */
