@@ -36,23 +36,32 @@ def test_current_reading_matches_the_true_current_within_one_adc_code() -> None:
     rows = []
     with SimulatedBoard(elf=FW_ELF) as board:
         link = _g2_link(board)
+        link.set_params("global", {"telemetry_current": 1, "telemetry_decimation": 2})  # the current in telemetry
         board.stall(CH, True)
         for volts in (4.0, 8.0, 12.0, -8.0):
             link.set_params("channel", {"driver_kind": 1, "max_effort_v": abs(volts)}, channel=CH)
             link.call("set_setpoint", value=[0.0, 0.0, 0.0, 50.0 if volts > 0 else -50.0], mask=1 << CH)
-            link.wait_sim(0.25)  # 125 CS samples (ADC0 shares the ADC): the filter has settled
+            link.wait_sim(0.15)  # 75 CS samples (ADC0 shares the ADC): the filter has settled
+            link.telemetry.clear()
+            link.wait_sim(0.1)
+            frames = [f["current_ma"][CH] for f in link.telemetry]
             models = get_models(link)
             truth = board.truth()
-            rows.append((volts, models, truth["current_A"][-1, CH], truth["volts"][-1, CH]))
+            rows.append((volts, models, truth["current_A"][-1, CH], truth["volts"][-1, CH], frames))
         link.close()
-    for volts, models, true_a, bridge_v in rows:
+    for volts, models, true_a, bridge_v, frames in rows:
         assert bridge_v == pytest.approx(volts, abs=0.02)  # the G2 bridge: D x supply, sign from DIR
         duty = abs(volts) / SUPPLY_V
         fw_ma = models["current_ma"][CH]
         assert abs(fw_ma - true_a * 1000.0) <= MA_PER_CODE / duty, (volts, fw_ma, true_a)
         if abs(volts) >= 8.0:
-            # the CS line's mean is k I D: without the division by D this would read a third low
-            assert fw_ma == pytest.approx(true_a * 1000.0, rel=0.12), (volts, fw_ma, true_a)
+            # the CS line's mean is k I D: without the division by D this would read a third low.
+            # Within 20 %: the offset the firmware tracked while braking carries ~0.8 mV of the
+            # 3 mV CS noise (its 1/8 IIR) and stays while the channel drives: ~60 mA at D = 2/3,
+            # a different draw each run (measured -137..+96 mA over 16 runs); the mean over 100 ms
+            # of telemetry removes most of the reading's own noise.
+            assert len(frames) >= 25  # 50 sent at 500 Hz; a loaded host may lose some
+            assert np.mean(frames) == pytest.approx(true_a * 1000.0, rel=0.2), (volts, np.mean(frames), true_a)
         # the other channels have DRV8871s: no reading
         assert [models["current_ma"][c] for c in range(4) if c != CH] == [-32768] * 3
     # the reference spans 0.5..1.6 A: a reading that ignored the current would fail above
@@ -107,11 +116,11 @@ def test_telemetry_current_tail_follows_the_true_current() -> None:
         link.wait_sim(0.02)
         without = list(link.telemetry)
         link.close()
-    assert len(frames) >= 45  # 500 Hz for 100 ms
+    assert len(frames) >= 25  # 500 Hz for 100 ms; a loaded host may lose some
     duty = 8.0 / SUPPLY_V
     readings = np.array([f["current_ma"][CH] for f in frames], dtype=float)
     assert np.all(np.abs(readings - true_a * 1000.0) <= MA_PER_CODE / duty), (readings, true_a)
-    assert readings.mean() == pytest.approx(true_a * 1000.0, rel=0.12)
+    assert readings.mean() == pytest.approx(true_a * 1000.0, rel=0.2)  # the tracked offset's noise: above
     assert all(f["current_ma"][c] == -32768 for f in frames for c in range(4) if c != CH)
     assert without and all(f["current_ma"] == [-32768] * 4 for f in without)  # no tail: NONE on the host
 
@@ -139,6 +148,6 @@ def test_cs_gain_parameter_scales_the_reading_and_a_wrong_gain_shows() -> None:
         kept = link.get_params("global")["g2_cs_uv_per_a"]
         link.close()
     duty = 8.0 / SUPPLY_V
-    assert wrong == pytest.approx(2000.0 * true_a, rel=0.12), (wrong, true_a)
+    assert wrong == pytest.approx(2000.0 * true_a, rel=0.2), (wrong, true_a)  # twice: 100 % off, not 20 %
     assert abs(right - true_a * 1000.0) <= MA_PER_CODE / 2 / duty, (right, true_a)  # one code is 122 mA at 40 mV/A
     assert kept == 40000

@@ -3,7 +3,8 @@
 // drives (PWM high; it brakes low while PWM is low), so an RC-filtered CS line averages to
 // offset + k |I| D at duty D: the estimate is (V - offset) / (k D), signed by the DIR line, taken
 // when D >= FW_CURRENT_MIN_DUTY and filtered by a first-order IIR (1/8 per sample). The offset is
-// tracked while the channel brakes (duty 0 for two samples running: the line has settled).
+// tracked while the channel brakes, awake (duty 0 from the third sample running: the line has
+// settled, also after a sleep in which it fell).
 #ifndef TSA_FW_CURRENT_H
 #define TSA_FW_CURRENT_H
 

@@ -18,7 +18,8 @@ const uint16_t OFFSET_Q4_DEFAULT = (uint16_t)(TSA_RIG_G2_CS_OFFSET_UV * 1024.0 /
 
 uint16_t ma_q4_full_duty = (uint16_t)((UV_Q4_X_MA_X_FULL_DUTY + TSA_RIG_G2_CS_UV_PER_A / 2u) / TSA_RIG_G2_CS_UV_PER_A);
 uint8_t g2;          // channels with a G2
-uint8_t braked;      // channel's previous sample was taken at duty 0
+uint8_t braked;      // channel's previous sample was taken at duty 0, awake
+uint8_t settled;     // ... and the one before it: the CS line is at its offset
 uint8_t have;        // channel has a current estimate
 int16_t filtered_ma[TSA_NUM_CHANNELS];
 uint16_t offset_q4[TSA_NUM_CHANNELS];
@@ -40,6 +41,7 @@ void set_driver(uint8_t c, uint8_t driver)
                 offset_q4[c] = OFFSET_Q4_DEFAULT;
                 have &= (uint8_t)~bit;
                 braked &= (uint8_t)~bit;
+                settled &= (uint8_t)~bit;
             }
             g2 |= bit;
         } else {
@@ -65,17 +67,23 @@ void on_sample(uint8_t c, uint16_t code, int16_t duty)
     uint16_t q4 = (uint16_t)(code << 4);
     if (!(motor::g2_awake_mask() & bit)) {
         braked &= (uint8_t)~bit;  // asleep: the CS line says nothing about the offset
+        settled &= (uint8_t)~bit;
         return;
     }
     if (duty == 0) {
-        // braking: the CS line sits at its offset once the filter has settled
-        if (braked & bit) {
+        // braking: the CS line sits at its offset once the RC filter has settled (from the third
+        // braking sample running: after a drive, or after a sleep in which the line fell)
+        if (settled & bit) {
             offset_q4[c] = (uint16_t)(offset_q4[c] + (((int16_t)(q4 - offset_q4[c])) >> FW_CURRENT_OFFSET_SHIFT));
+        }
+        if (braked & bit) {
+            settled |= bit;
         }
         braked |= bit;
         return;
     }
     braked &= (uint8_t)~bit;
+    settled &= (uint8_t)~bit;
     uint16_t d = (uint16_t)(duty < 0 ? -duty : duty);
     if (d < FW_CURRENT_MIN_DUTY) {
         return;

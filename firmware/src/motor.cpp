@@ -167,10 +167,12 @@ void set_driver(uint8_t channel, uint8_t driver)
     {
         g2_channels = (uint8_t)((g2_channels & ~bit) | now);
         uint8_t slp = (uint8_t)_BV(PIN_G2_SLP(channel)), flt = (uint8_t)_BV(PIN_G2_FLT(channel));
-        set_sleep_locked(channel, false);
         g2_awake_seen &= (uint8_t)~bit;
+        // a new G2 stays awake with PWM low (braking), as with SLP unconnected: its CS line
+        // keeps its offset; another driver's SLP pin is let go
+        set_sleep_locked(channel, now != 0);
         if (now) {
-            PIN_G2_DDR |= slp;                    // SLP driven low: asleep until the first drive or brake
+            PIN_G2_DDR |= slp;
             PIN_G2_DDR &= (uint8_t)~flt;
             PIN_G2_PORT |= flt;                   // FLT: input with the pull-up (open drain)
         } else {
@@ -180,15 +182,14 @@ void set_driver(uint8_t channel, uint8_t driver)
     }
 }
 
+static_assert(PIN_G2_FLT(0) == 4 && PIN_G2_FLT(3) == 7, "FLT of channel c is bit 4 + c: one shift reads all four");
+
 uint8_t g2_faults()
 {
-    uint8_t low = 0;
-    uint8_t pins = PIN_G2_PIN;
-    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-        if (!(pins & _BV(PIN_G2_FLT(c)))) {
-            low |= (uint8_t)(1u << c);
-        }
+    if (g2_channels == 0) {
+        return 0;
     }
+    uint8_t low = (uint8_t)((uint8_t)~PIN_G2_PIN >> 4);  // bit c: channel c's FLT line low
     // awake now and at the previous tick: a driver just woken gets a tick to settle its FLT line
     uint8_t faulted = (uint8_t)(low & g2_channels & g2_awake & g2_awake_seen);
     g2_awake_seen = g2_awake;
