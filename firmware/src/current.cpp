@@ -14,7 +14,9 @@ namespace {
 // CS gain in uV/A it is the mA per (code x 16) at full duty, K (i = dq * K / |duty|).
 const uint32_t UV_Q4_X_MA_X_FULL_DUTY = (uint32_t)(5000000.0 / 1024.0 / 16.0 * 1000.0 * (PWM_TOP + 1u) + 0.5);
 static_assert(UV_Q4_X_MA_X_FULL_DUTY / TSA_G2_CS_UV_PER_A_MIN <= 0xFFFFu, "K fits 16 bits at the lowest gain");
-const uint16_t OFFSET_Q4_DEFAULT = (uint16_t)(TSA_RIG_G2_CS_OFFSET_UV * 1024.0 / 5000000.0 * 16.0 + 0.5);
+// The nominal offset as the ADC reads it on average: the AVR's conversion truncates (code =
+// floor(V x 1024 / 5 V)), so a noisy line's mean code is half a code below V / LSB.
+const uint16_t OFFSET_Q4_DEFAULT = (uint16_t)((TSA_RIG_G2_CS_OFFSET_UV * 1024.0 / 5000000.0 - 0.5) * 16.0 + 0.5);
 
 uint16_t ma_q4_full_duty = (uint16_t)((UV_Q4_X_MA_X_FULL_DUTY + TSA_RIG_G2_CS_UV_PER_A / 2u) / TSA_RIG_G2_CS_UV_PER_A);
 uint8_t g2;          // channels with a G2

@@ -184,6 +184,9 @@ typedef struct {
      * at D = 1 the string breaks. wear_turns per string, drawn from the seed (settable; 0: no wear) */
     double wear_turns, wear_exponent;
     double wear;                          /* read-only: the damage D now, 0..1 */
+    /* 1: the motor's load is the weight's whole quasi-static demand m g |dC/dtheta| (virtual work,
+     * coiling included) instead of the twisting part h(theta) m g alone; 0 (default): twisting only */
+    double coil_torque;
 } tcs_channel_params_t;
 
 typedef struct {
@@ -193,6 +196,7 @@ typedef struct {
     tcs_plant_t tcs;
     double eval_turns;                    /* turns of the last coiling-process evaluation */
     double contraction_m, coils;
+    double slope_m_per_rad;               /* dC/dtheta over the last evaluation step (coil_torque) */
     double travel_turns, creep_m;         /* turns travelled by this string, its creep now */
     double wear;                          /* its damage (tcs_channel_params_t.wear) */
     uint64_t noise_state;

@@ -3,8 +3,11 @@
  *
  * Shaft: the motor + TSA dynamics of plant_motor_tsa.c with the string's constants (210 mm,
  * r0 = 0.64 mm) and a constant tension = the load's weight (preload = m g, stiffness 0): the load
- * torque is h(theta) m g through the TSA Jacobian (2.12). Coiling is not in that torque (a
- * documented simplification: at 1.1 kg it stays below 1.5 % of the stall torque).
+ * torque is h(theta) m g through the TSA Jacobian (2.12). Coiling is not in that torque by
+ * default (a documented simplification: at 1.1 kg it stays below 1.5 % of the stall torque);
+ * with coil_torque = 1 the load torque is m g dC/dtheta of the coiling process's contraction
+ * (virtual work, coiling included), carried as the tension m g (dC/dtheta) / h(theta) through
+ * the same Jacobian, dC/dtheta from the last evaluation step.
  * Length: contraction = tcs_plant_step(turns), quasi-static and rate independent; evaluated
  * whenever the shaft has moved by update_turns since the last evaluation, or has stopped.
  * Per string (drawn from the seed, settable): the minimum taut load (below it untwisting leaves
@@ -149,6 +152,7 @@ static void tcs_wear(plant_tcs_t *p, double turns) {
 
 static void tcs_evaluate_at(plant_tcs_t *p, double turns) {
     int was_broken = p->tcs.broken;
+    double contraction_before = p->contraction_m, turns_before = p->eval_turns;
     tcs_wear(p, turns);
     p->travel_turns += fabs(turns - p->eval_turns);
     p->creep_m = p->tp.creep_max_mm * 1e-3 * -expm1(-p->travel_turns / p->tp.creep_turns);
@@ -160,6 +164,9 @@ static void tcs_evaluate_at(plant_tcs_t *p, double turns) {
         p->tp.broken = p->built.broken = 1.0;
         tcs_motor_load(p); /* the load lies on its stop: no string tension */
     }
+    double dtheta = (turns - turns_before) * TWO_PI;
+    if (fabs(dtheta) > 1e-9) p->slope_m_per_rad = (p->contraction_m - contraction_before) / dtheta;
+    if (p->tp.coil_torque != 0.0) tcs_motor_load(p);
     p->eval_turns = turns;
     p->evaluations++;
     double coils = 0.0;
@@ -176,7 +183,17 @@ static void tcs_evaluate(plant_tcs_t *p) {
 
 /* The motor's load: the weight as a constant string tension on the 210 mm string (none once broken). */
 static void tcs_motor_load(plant_tcs_t *p) {
-    p->motor.preload_N = p->tcs.broken ? 0.0 : p->tp.load_g * 1e-3 * GRAVITY;
+    double weight_N = p->tcs.broken ? 0.0 : p->tp.load_g * 1e-3 * GRAVITY, tension_N = weight_N;
+    if (p->tp.coil_torque != 0.0 && weight_N > 0.0) {
+        /* m g dC/dtheta as a tension through the motor model's Jacobian h = r^2 theta / sqrt(L0^2 - r^2 theta^2);
+         * never below the weight (the twisting part), at most 50 times it (a coil's snap) */
+        double r = p->motor.r0_m, th = p->motor.theta_rad, x = r * th, L0 = p->motor.L0_m;
+        if (fabs(x) < L0) {
+            double h = fabs(r * r * th / sqrt(L0 * L0 - x * x)), ratio = h > 1e-9 ? p->slope_m_per_rad / h : 1.0;
+            tension_N = weight_N * fmin(fmax(ratio, 1.0), 50.0);
+        }
+    }
+    p->motor.preload_N = tension_N;
     p->motor.stiffness_N_per_m = 0.0;
 }
 
@@ -253,6 +270,8 @@ static int tcs_params(void *self, plant_param_t *out, int max) {
          "weighted turns of travel to failure (drawn from the seed, 1.2e4..2.4e4; 0: no wear)"},
         {"wear_exponent", &t->wear_exponent, 0, 20, "wear weight (theta / full coiling)^this per turn travelled"},
         {"wear", &t->wear, 0, 1, "read-only: the string's damage, 0..1 (1: worn through, broken)"},
+        {"coil_torque", &t->coil_torque, 0, 1,
+         "1: the motor's load torque is m g dC/dtheta, coiling included (virtual work); 0: the twisting part alone"},
     };
     for (size_t i = 0; i < sizeof table / sizeof table[0] && n < max; i++) out[n++] = table[i];
     return n;
@@ -294,6 +313,7 @@ static int tcs_validate(void *self, char *err, size_t err_len) {
     }
     tcs_channel_params_t changed = *t, old = p->built;
     changed.load_g = old.load_g;
+    changed.coil_torque = old.coil_torque; /* the load's torque model: the same string */
     if (memcmp(&changed, &old, sizeof changed) == 0) {
         /* Only the load changed (allowed mid-run): same string, same coils, each coil's length
          * scaled with its load-dependent depth; onset and transition follow the new load. Changing
