@@ -51,3 +51,26 @@ def test_characterise_logs_the_current_and_computes_the_torque_from_it(tmp_path:
         assert summary[phase][0] == pytest.approx(row.cycles["current_torque_mNm"][phase][0], rel=1e-9)
         # and it is Kt x a current the log holds, not a figure from elsewhere
         assert 0.0 < summary[phase][0] <= out["kt_Nm_per_A"] * np.nanmax(np.abs(amps)) * 1e3 + 1e-9
+
+
+def test_run_log_has_a_current_column_for_g2_channels_with_the_tail() -> None:
+    """`tsactl run`'s log: chN_current_A (amperes, NaN for TSA_TELEMETRY_NONE) for the run's G2
+    channels when telemetry_current is set, decoded from frames with the current tail."""
+    from tsactl.commands.run import current_channels, log_columns, telemetry_rows
+    from tsactl.device import protocol as p
+    from tsactl.device import telemetry
+
+    g2, drv = int(p.lib.TSA_DRIVER_G2), int(p.lib.TSA_DRIVER_DRV8871)
+    chans = {1: {"driver_kind": drv}, 2: {"driver_kind": g2}, 3: {"driver_kind": drv}, 4: {"driver_kind": g2}}
+    assert current_channels({"telemetry_current": 0}, chans, (1, 2, 4)) == ()
+    current = current_channels({"telemetry_current": 1}, chans, (1, 2, 4))
+    assert current == (2, 4)
+    frames = [p.pack("telemetry", tick=100 + k, current_ma=[-32768, 1250 + k, -32768, -32768 if k == 0 else -400])
+              for k in range(3)]
+    rec = np.frombuffer(b"".join(telemetry.full_payload(f) for f in frames), dtype=telemetry.TELEMETRY_DTYPE)
+    tlm = telemetry.decode(rec, telemetry.DEFAULT_COUNTS_PER_REV) | {"seq": np.arange(3)}
+    cols = log_columns((1, 2, 4), current=current)
+    rows = telemetry_rows(tlm, (1, 2, 4), 100, 0.001, current=current)
+    assert cols[-2:] == ["ch2_current_A", "ch4_current_A"] and rows.shape == (3, len(cols))
+    assert rows[:, -2].tolist() == [1.25, 1.251, 1.252]
+    assert np.isnan(rows[0, -1]) and rows[1:, -1].tolist() == [-0.4, -0.4]
