@@ -3,7 +3,8 @@
 // drives (PWM high; it brakes low while PWM is low), so an RC-filtered CS line averages to
 // offset + k |I| D at duty D: the estimate is (V - offset) / (k D), signed by the DIR line, taken
 // when D >= FW_CURRENT_MIN_DUTY and filtered by a first-order IIR (1/8 per sample). The offset is
-// tracked while the channel brakes (duty 0 for two samples running: the line has settled).
+// tracked while the channel brakes, awake (duty 0 from the third sample running: the line has
+// settled, also after a sleep in which it fell).
 #ifndef TSA_FW_CURRENT_H
 #define TSA_FW_CURRENT_H
 
@@ -17,6 +18,8 @@ namespace current {
 
 // Driver kind of channel c (TSA_DRIVER_*), from apply_channel.
 void set_driver(uint8_t c, uint8_t driver);
+// CS gain of the G2 drivers, uV/A (global g2_cs_uv_per_a), from apply_global.
+void set_gain(uint16_t uv_per_a);
 // Bit c set: channel c has a G2 (its CS line is in the ADC round-robin).
 uint8_t g2_mask();
 // A CS conversion of channel c (tick context), with the duty the bridge held while it settled.

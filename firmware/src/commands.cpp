@@ -120,9 +120,9 @@ void load_defaults()
 
 // Telemetry this often fits the line UART0 runs at now (tsa_params_validate checks the block's
 // own baud_code, which applies only after a reset; tick period and decimation apply at once).
-bool telemetry_fits_line(uint16_t tick_period_us, uint16_t decimation)
+bool telemetry_fits_line(uint16_t tick_period_us, uint16_t decimation, uint8_t telemetry_current)
 {
-    return tsa_params_telemetry_fits(tick_period_us, decimation, line_baud_code) == TSA_OK;
+    return tsa_params_telemetry_fits(tick_period_us, decimation, line_baud_code, telemetry_current) == TSA_OK;
 }
 
 // stream_push's check of a column not in the turns space (control::StreamValueFn).
@@ -206,13 +206,16 @@ void cmd_get_status(const Payload &)
     hostlink::status_counters(&s);
     s.rx_overruns = uart::overruns();
     s.underruns = snap.underruns;
+    uint8_t mode = 0, drive = 0;
     for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
         s.measured_turns[c] = snap.measured[c];
         s.setpoint_turns[c] = snap.setpoint[c];
         s.faults[c] = snap.faults[c];
-        s.mode[c] = snap.mode[c];
-        s.drive[c] = snap.drive[c];
+        mode |= (uint8_t)(snap.mode[c] << (TSA_DRIVE_BITS * c));
+        drive |= (uint8_t)(snap.drive[c] << (TSA_DRIVE_BITS * c));
     }
+    s.mode = mode;
+    s.drive = drive;
     s.boot_counter = boot_counter;
     control::stream_state(&s.stream_free, &s.stream_rows);  // one snapshot: no tick between them
     s.reset_cause = sysdiag::reset_cause();
@@ -277,7 +280,7 @@ void cmd_set_params(const Payload &in)
     if (m.block == TSA_PARAM_BLOCK_GLOBAL) {
         tsa_params_global_t g;
         memcpy(&g, m.data, sizeof(g));
-        if (!telemetry_fits_line(g.tick_period_us, g.telemetry_decimation)) {
+        if (!telemetry_fits_line(g.tick_period_us, g.telemetry_decimation, g.telemetry_current)) {
             nak(TSA_ERR_PARAM, TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION, TSA_PARAM_BLOCK_GLOBAL);
             return;
         }
@@ -508,7 +511,7 @@ void cmd_set_telemetry(const Payload &in)
     uint16_t decimation = in.set_telemetry.decimation;
     if (decimation > TSA_TELEMETRY_DECIMATION_MAX) {
         nak(TSA_ERR_RANGE);
-    } else if (!telemetry_fits_line(params_global.tick_period_us, decimation)) {
+    } else if (!telemetry_fits_line(params_global.tick_period_us, decimation, params_global.telemetry_current)) {
         nak(TSA_ERR_PARAM, TSA_PARAM_GLOBAL_TELEMETRY_DECIMATION, TSA_PARAM_BLOCK_GLOBAL);
     } else {
         control::set_telemetry_decimation(decimation);

@@ -3,9 +3,11 @@
 // (uart::write_unsolicited), so a main loop busy with stream commands for a few ticks does not
 // make it skip frames, and no frame is kept in RAM.
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 #include "control_internal.h"
+#include "current.h"
 #include "imu.h"
 #include "models.h"
 #include "sensors.h"
@@ -56,7 +58,7 @@ __attribute__((noinline)) void build_telemetry(tsa_msg_telemetry_t *out)  // its
         // |duty| <= 800, mv_per_duty_q16 <= 37.5 mV x 65536 (30 V): the product fits 32 bits,
         // and >> 16 is a byte move
         *mv++ = (int16_t)(((int32_t)s->duty * g->mv_per_duty_q16 + 0x8000L) >> 16);
-        *faults++ = s->faults;
+        *faults++ = (uint8_t)s->faults;  // bits 0-7 (STATUS carries DRIVER)
         drive |= (uint8_t)(s->drive << (TSA_DRIVE_BITS * c));
     }
     t.drive = drive;
@@ -132,11 +134,23 @@ void telemetry_params_locked(const tsa_params_global_t *g)
 
 __attribute__((noinline)) void send_telemetry()
 {
-    tsa_msg_telemetry_t frame;
-    build_telemetry(&frame);
+    // The frame and, with telemetry_current, its current tail right after it (messages.h).
+    struct {
+        tsa_msg_telemetry_t base;
+        tsa_msg_telemetry_current_t current;
+    } frame;
+    static_assert(offsetof(decltype(frame), current) == sizeof(tsa_msg_telemetry_t), "the tail follows the frame");
+    build_telemetry(&frame.base);
+    uint8_t len = (uint8_t)sizeof(frame.base);
+    if (global_params->telemetry_current) {
+        for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+            frame.current.current_ma[c] = current::milliamps(c);
+        }
+        len = (uint8_t)sizeof(frame);
+    }
     // Never the room held for a command's reply (uart::claim_reply_room): on a saturated line
     // replies still go out and telemetry frames are dropped (counted, DIAG.telemetry_dropped).
-    if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, sizeof(frame), 0)) {
+    if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, len, 0)) {
         telemetry_dropped++;
     }
 }

@@ -27,12 +27,14 @@ TSA_CHECK_SIZE(tsa_msg_clear_faults_t, 2);
 TSA_CHECK_SIZE(tsa_msg_set_telemetry_t, 2);
 TSA_CHECK_SIZE(tsa_msg_zero_encoders_t, 1);
 TSA_CHECK_SIZE(tsa_msg_telemetry_t, 68);
+TSA_CHECK_SIZE(tsa_msg_telemetry_current_t, TSA_TELEMETRY_CURRENT_BYTES);
 TSA_CHECK_SIZE(tsa_msg_models_t, 96);
 TSA_CHECK_SIZE(tsa_msg_bend_loop_t, 12);
 TSA_CHECK_SIZE(tsa_msg_model_chunk_t, 4 + TSA_MODEL_CHUNK_MAX_BYTES);
 TSA_CHECK_SIZE(tsa_msg_model_commit_t, 4);
 TSA_CHECK_FITS(tsa_msg_model_chunk_t);
 TSA_CHECK_FITS(tsa_msg_telemetry_t);
+_Static_assert(sizeof(tsa_msg_telemetry_t) + sizeof(tsa_msg_telemetry_current_t) <= TSA_FRAME_MAX_PAYLOAD, "telemetry with its current tail fits a frame");
 _Static_assert(sizeof(((tsa_msg_model_chunk_t *)0)->data) == TSA_MODEL_CHUNK_MAX_BYTES, "chunk data");
 _Static_assert(offsetof(tsa_msg_telemetry_t, sensor_adc0_centi) % 2 == 0, "telemetry alignment");
 TSA_CHECK_SIZE(tsa_msg_diag_t, 56);
@@ -96,11 +98,11 @@ tsa_status_t tsa_msg_desc_get(uint8_t index, tsa_msg_desc_t *out)
 
 #define TSA_TEXT_(text) TSA_HOST_TEXT(text)
 
-#define TSA_FAULT_DESC_ROW_(NAME, name, bit, kind, text) {#name, TSA_TEXT_(text), (bit), TSA_FAULT_KIND_##kind, {0, 0}},
+#define TSA_FAULT_DESC_ROW_(NAME, name, bit, kind, text) {#name, TSA_TEXT_(text), (bit), TSA_FAULT_KIND_##kind, 0},
 #define TSA_FAULT_CHECK_ROW_(NAME, name, bit, kind, text) \
-    _Static_assert((bit) != 0 && ((bit) & ((bit) - 1)) == 0 && (bit) <= 0x80, #NAME ": one bit of a byte");
+    _Static_assert((bit) != 0 && ((bit) & ((bit) - 1)) == 0 && (bit) <= 0x8000, #NAME ": one bit of 16");
 TSA_FAULTS(TSA_FAULT_CHECK_ROW_)
-#define TSA_DRIVE_DESC_ROW_(NAME, name, value, text) {#name, TSA_TEXT_(text), (value), 0, {0, 0}},
+#define TSA_DRIVE_DESC_ROW_(NAME, name, value, text) {#name, TSA_TEXT_(text), (value), 0, 0},
 #define TSA_DRIVE_INDEX_ROW_(NAME, name, value, text) TSA_DRIVE_INDEX_##NAME,
 enum { TSA_DRIVE_STATES(TSA_DRIVE_INDEX_ROW_) TSA_DRIVE_COUNT_ };
 #define TSA_DRIVE_CHECK_ROW_(NAME, name, value, text) \

@@ -115,10 +115,12 @@ class WireCodec:
     def _event(f: p.Frame) -> Event:
         try:
             if f.type == _TLM:
-                if len(f.payload) != TELEMETRY_DTYPE.itemsize:
-                    return LinkFault("bad_payload", f"telemetry payload {len(f.payload)} bytes, layout {TELEMETRY_DTYPE.itemsize}")
+                payload = telemetry.full_payload(f.payload)
+                if payload is None:
+                    return LinkFault("bad_payload", f"telemetry payload {len(f.payload)} bytes, layout "
+                                     f"{telemetry.TELEMETRY_BASE_DTYPE.itemsize} or {TELEMETRY_DTYPE.itemsize} (current tail)")
                 # raw bytes: decoded in bulk by TelemetryBuffer.take; the tick (first field) times the link
-                return Telemetry(f.seq, f.payload, int.from_bytes(f.payload[:4], "little"))
+                return Telemetry(f.seq, payload, int.from_bytes(payload[:4], "little"))
             if f.type == _BOOT:
                 fields = f.fields()
                 return Boot(int(fields["boot_counter"]), fields)
@@ -214,7 +216,7 @@ class TelemetryBuffer:
         self.counts_per_rev: tuple[float, ...] = DEFAULT_COUNTS_PER_REV
 
     def add(self, ev: Telemetry) -> None:
-        raw: bytes = ev.payload
+        raw: bytes = telemetry.full_payload(ev.payload) or ev.payload
         tick = int.from_bytes(raw[_TICK_OFFSET:_TICK_OFFSET + 4], "little")
         with self._lock:
             if self.last_tick is not None and self.decimation:
@@ -505,8 +507,13 @@ class Board:
         """Clear the faults of ``channels`` except those named in ``keep`` (``protocol.FAULT_BITS``
         names). Without ``keep`` the latched ones go too (e-stop, limit, stall): the explicit clear
         of ``tsactl stop --clear``. A host taking over after its lease expired keeps ("limit",
-        "stall", "estop"): prepare_to_move."""
-        self._request("clear_faults", mask=channel_mask(channels), keep=sum(p.FAULT_BITS[name] for name in set(keep)))
+        "stall", "estop"): prepare_to_move. The keep byte holds bits 0-7; "driver" (bit 8) stays
+        whenever anything is kept (the device clears it only with keep 0)."""
+        bits = sum(p.FAULT_BITS[name] for name in set(keep))
+        if bits & ~0xFF and not bits & 0xFF:
+            raise ValueError(f"keep {sorted(set(keep))}: the driver fault stays only beside a kept bit 0-7 "
+                             "(the device clears it with keep 0)")
+        self._request("clear_faults", mask=channel_mask(channels), keep=bits & 0xFF)
 
     def flush(self) -> None:
         """Empty the device's setpoint ring: channels that stream hold where they are (their

@@ -37,7 +37,33 @@ def struct_dtype(ctype: str) -> np.dtype:
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": p.ffi.sizeof(ctype)})
 
 
-TELEMETRY_DTYPE = struct_dtype("tsa_msg_telemetry_t")
+def _with_tail(base: np.dtype, tail: np.dtype) -> np.dtype:
+    """``base`` followed by ``tail``'s fields (a frame and its optional tail as one record)."""
+    names = list(base.names or ()) + list(tail.names or ())
+    formats = [base.fields[n][0] for n in base.names or ()] + [tail.fields[n][0] for n in tail.names or ()]
+    offsets = [base.fields[n][1] for n in base.names or ()] + [base.itemsize + tail.fields[n][1] for n in tail.names or ()]
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": base.itemsize + tail.itemsize})
+
+
+#: the frame the device always sends (tsa_msg_telemetry_t)
+TELEMETRY_BASE_DTYPE = struct_dtype("tsa_msg_telemetry_t")
+#: its optional tail, sent when the global parameter telemetry_current is set: the G2 currents, mA
+TELEMETRY_CURRENT_DTYPE = struct_dtype("tsa_msg_telemetry_current_t")
+#: every frame as the host keeps it: the base and the current tail (TSA_TELEMETRY_NONE when the
+#: frame came without it: ``full_payload``)
+TELEMETRY_DTYPE = _with_tail(TELEMETRY_BASE_DTYPE, TELEMETRY_CURRENT_DTYPE)
+_NO_CURRENT_TAIL = np.full(1, int(p.lib.TSA_TELEMETRY_NONE), TELEMETRY_CURRENT_DTYPE["current_ma"].base).tobytes() * (
+    TELEMETRY_CURRENT_DTYPE.itemsize // TELEMETRY_CURRENT_DTYPE["current_ma"].base.itemsize)
+
+
+def full_payload(payload: bytes) -> bytes | None:
+    """A TELEMETRY payload in TELEMETRY_DTYPE's layout: a frame without the current tail gets one of
+    TSA_TELEMETRY_NONE; None for a payload of neither size."""
+    if len(payload) == TELEMETRY_DTYPE.itemsize:
+        return payload
+    if len(payload) == TELEMETRY_BASE_DTYPE.itemsize:
+        return payload + _NO_CURRENT_TAIL
+    return None
 #: the device's default counts per output revolution (channel block default)
 DEFAULT_COUNTS_PER_REV: tuple[float, ...] = (float(p.param_defaults("channel")["counts_per_rev"]),) * p.NUM_CHANNELS
 #: fields the generic decoding below turns into user units (the others: tsactl.experiments.decode_field)
@@ -95,7 +121,8 @@ def check_counts_per_rev(counts_per_rev: Sequence[float]) -> np.ndarray:
 
 
 def decode(rec: np.ndarray, counts_per_rev: np.ndarray | Sequence[float]) -> dict[str, np.ndarray]:
-    """Records of TELEMETRY_DTYPE -> tick (n,), setpoint_rev, measured_rev, effort_V, faults (n, 4).
+    """Records of TELEMETRY_DTYPE -> tick (n,), setpoint_rev, measured_rev, effort_V, faults,
+    current_A (n, 4; the G2 motor currents, NaN without them) and fsr_N (n, 3).
 
     ``counts_per_rev``: (4,) for all records or (n, 4), one row per record (the value in force
     when each frame arrived)."""
@@ -111,7 +138,15 @@ def decode(rec: np.ndarray, counts_per_rev: np.ndarray | Sequence[float]) -> dic
             "measured_rev": rec["measured_counts"].astype(float).reshape(-1, n) / cpr,
             "effort_V": rec["effort_mv"].astype(float).reshape(-1, n) / 1000.0,
             "faults": rec["faults"].astype(np.int64).reshape(-1, n),
-            "fsr_N": np.where(valid[:, None], fsr_force_n(codes), np.nan)}
+            "fsr_N": np.where(valid[:, None], fsr_force_n(codes), np.nan),
+            "current_A": motor_current_A(rec["current_ma"])}
+
+
+def motor_current_A(current_ma: np.ndarray) -> np.ndarray:
+    """Telemetry ``current_ma`` (n, 4) -> amperes, NaN where TSA_TELEMETRY_NONE (no G2, no sample
+    yet, or a frame without the current tail)."""
+    ma = np.asarray(current_ma).reshape(-1, p.NUM_CHANNELS)
+    return np.where(ma == _NONE, np.nan, ma.astype(float) / 1000.0)
 
 
 def drive_states(rec: np.ndarray) -> np.ndarray:
