@@ -272,3 +272,68 @@ def test_decoder_follows_the_reference_through_noise_floods(kind: str) -> None:
     assert dec.stats == want_stats and dec.pending == held
     assert set(sent) <= set(got) or kind in ("headers", "nested")  # a fake header may swallow a frame
     assert len(got) >= 0.8 * len(sent)
+
+
+def _held_decode(stream: bytes, rng: random.Random) -> tuple[list[tuple[int, int, bytes]], object]:
+    """The firmware's pattern (firmware/src/hostlink.cpp service_one): held bytes first, else feed a
+    chunk; a complete frame is read in place at the start of the decoder's buffer, then released."""
+    dec = ffi.new("tsa_frame_decoder_t *")
+    ready = ffi.new("int *")
+    used = ffi.new("size_t *")
+    lib.tsa_frame_decoder_init(dec)
+    frames = []
+    i = 0
+    while True:
+        if dec.scan < dec.n:
+            assert lib.tsa_frame_decoder_poll_held(dec, ready) == lib.TSA_OK
+        else:
+            if i >= len(stream):
+                break
+            chunk = bytes(stream[i : i + rng.randrange(1, 200)])
+            assert lib.tsa_frame_decoder_feed_held(dec, chunk, len(chunk), used, ready) == lib.TSA_OK
+            i += used[0]
+        if ready[0]:
+            raw = bytes(ffi.buffer(dec.buf, 9 + dec.buf[2]))
+            assert dec.held == 1 and lib.tsa_frame_decoder_needed(dec) == 0
+            assert zlib.crc32(raw[2:-4]).to_bytes(4, "little") == raw[-4:]  # the CRC stays behind it
+            frames.append((raw[3], raw[4], raw[5:-4]))
+            before = lib.tsa_frame_decoder_pending(dec)
+            assert lib.tsa_frame_decoder_release(dec) == lib.TSA_OK
+            assert dec.held == 0 and lib.tsa_frame_decoder_pending(dec) == before  # only the frame goes
+    return frames, dec
+
+
+@pytest.mark.parametrize("kind", ["random", "sync0", "headers", "nested"])
+def test_in_place_decoding_follows_the_reference(kind: str) -> None:
+    # The same floods as above through feed_held / poll_held / release: the same frames, counters
+    # and held bytes as the reference decoder (and so as the copying decoder).
+    rng = random.Random(hash(kind) & 0xFFF)
+    stream = bytearray()
+    for seq, t, payload in _random_frames(rng, 60):
+        stream += _noise(rng, kind, rng.randrange(0, 300))
+        frame = bytearray(ref_frame(seq, t, payload))
+        if rng.random() < 0.2:
+            frame[rng.randrange(len(frame))] ^= 0x10  # a corrupt frame: resynchronise inside it
+        stream += frame
+    want, want_stats, held = ref_decode(bytes(stream))
+    got, dec = _held_decode(bytes(stream), rng)
+    assert got == want and len(got) > 20
+    assert p.cdata_to_dict(dec.stats) == want_stats and lib.tsa_frame_decoder_pending(dec) == held
+
+
+def test_a_held_frame_is_dropped_by_the_next_call() -> None:
+    # Without release, the next feed (or timeout) drops the held frame first: nothing of it is
+    # parsed again, and the bytes after it decode as usual.
+    a, b = ref_frame(1, 2, b"abc"), ref_frame(3, 4, b"")
+    dec = ffi.new("tsa_frame_decoder_t *")
+    ready = ffi.new("int *")
+    used = ffi.new("size_t *")
+    lib.tsa_frame_decoder_init(dec)
+    lib.tsa_frame_decoder_feed_held(dec, a + b, len(a + b), used, ready)
+    assert ready[0] == 1 and used[0] == len(a) and dec.buf[3] == 1
+    lib.tsa_frame_decoder_feed_held(dec, b, len(b), used, ready)
+    assert ready[0] == 1 and dec.buf[3] == 3 and dec.n == len(b)
+    assert lib.tsa_frame_decoder_timeout(dec) == lib.TSA_OK
+    assert dec.n == 0 and dec.held == 0 and dec.stats.frames_ok == 2 and dec.stats.truncated == 0
+    assert lib.tsa_frame_decoder_feed_held(ffi.NULL, b, 1, used, ready) == lib.TSA_ERR_NULL
+    assert lib.tsa_frame_decoder_release(ffi.NULL) == lib.TSA_ERR_NULL

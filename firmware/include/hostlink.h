@@ -38,7 +38,7 @@ void nak(uint8_t error, uint8_t field = TSA_NO_FIELD, uint8_t block = TSA_NO_FIE
 union ReplyPayload {
     TSA_MESSAGES(FW_REPLY_MEMBER)
 };
-extern ReplyPayload &out;  // in place in the reply frame (hostlink.cpp)
+extern ReplyPayload out;  // reply() writes the frame around it into the TX ring
 
 // STATUS: the link's counters (frames_ok, crc_errors, length_errors, truncated, duplicates,
 // commands_executed, stale_frames) into *s.

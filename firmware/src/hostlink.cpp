@@ -18,19 +18,10 @@ extern "C" {
 
 namespace hostlink {
 
-namespace {
-// The reply frame, laid out as on the wire: handlers build the payload in place (`out`), and
-// reply() adds the header and CRC around it (tsa_frame_encode moves a payload onto itself).
-struct ReplyFrame {
-    uint8_t header[TSA_FRAME_HEADER_BYTES];
-    ReplyPayload payload;
-    uint8_t crc[TSA_FRAME_CRC_BYTES];
-};
+// The reply payload: handlers build it in place, and reply() writes the frame around it straight
+// into the TX ring (uart::write_frame).
 static_assert(sizeof(ReplyPayload) <= TSA_FRAME_MAX_PAYLOAD, "a reply payload fits a frame");
-ReplyFrame reply_frame;
-}  // namespace
-
-ReplyPayload &out = reply_frame.payload;
+ReplyPayload out;
 
 namespace {
 
@@ -71,20 +62,25 @@ struct Command {
     TSA_MSG_IF_COMMAND_##kind({commands::cmd_##name, TSA_MSG_SIZE_##payload(name), TSA_MSG_KIND_##kind},)
 const Command COMMANDS[TSA_MSG_COMMAND_COUNT] PROGMEM = {TSA_MESSAGES(FW_COMMAND_ROW)};
 
-tsa_frame_decoder_t decoder;
-// The decoded frame and the command its payload holds, in one place: handlers read the payload
-// in place (union type punning, which GCC defines) instead of a copy of up to 96 bytes per frame
-// (~500 cycles; at 1 kHz streaming ~100 a tick) into a second buffer.
-union Received {
-    tsa_frame_t frame;
+// The decoder and the command it holds, in one place: a complete frame stays in the decoder's
+// buffer (tsa_frame_decoder_feed_held) until it is handled, and handlers read the payload there
+// (union type punning, which GCC defines), with no copy of up to 96 bytes per frame (~500 cycles;
+// at 1 kHz streaming ~100 a tick) and no second frame buffer.
+union Link {
+    tsa_frame_decoder_t decoder;
     struct {
-        uint8_t header[offsetof(tsa_frame_t, payload)];
+        uint8_t header[TSA_FRAME_HEADER_BYTES];  // SYNC0 SYNC1 LEN SEQ TYPE
         commands::Payload cmd;
     } view;
 };
-static_assert(sizeof(((Received *)0)->view.cmd) <= sizeof(((tsa_frame_t *)0)->payload), "commands fit a payload");
-Received received;
-tsa_frame_t &frame = received.frame;
+static_assert(offsetof(tsa_frame_decoder_t, buf) == 0, "the held frame starts the decoder");
+static_assert(sizeof(((Link *)0)->view.cmd) <= TSA_FRAME_MAX_PAYLOAD, "commands fit a payload");
+Link link;
+tsa_frame_decoder_t &decoder = link.decoder;
+// The held frame's fields (tsa/frame.h layout), valid while it is handled.
+inline uint8_t frame_len() { return decoder.buf[2]; }
+inline uint8_t frame_seq() { return decoder.buf[3]; }
+inline uint8_t frame_type() { return decoder.buf[4]; }
 ReplySlot replies[TSA_LINK_REPLY_CACHE];  // 2 W - 1: a re-send is recognised whatever ran since
 ExecutedLog executed_log;
 uint32_t commands_executed;  // commands run (each once): the host's count of commands sent checks it
@@ -135,15 +131,16 @@ void forget_session()
 void handle_frame()
 {
     control::lease_renew();  // any valid frame keeps the lease
-    frame_crc = (uint16_t)frame.crc;
+    const uint8_t *crc = &decoder.buf[TSA_FRAME_HEADER_BYTES + frame_len()];  // least significant byte first
+    frame_crc = (uint16_t)(crc[0] | (uint16_t)crc[1] << 8);
     reply_not_cached = false;
-    uint8_t index = (uint8_t)(frame.type - 1u);
+    uint8_t index = (uint8_t)(frame_type() - 1u);
     if (index >= TSA_MSG_COMMAND_COUNT) {
         nak(TSA_ERR_RANGE);  // unknown message type
         return;
     }
     const Command *command = &COMMANDS[index];
-    if (frame.len != pgm_read_byte(&command->size)) {
+    if (frame_len() != pgm_read_byte(&command->size)) {
         nak(TSA_ERR_SIZE);
         return;
     }
@@ -154,23 +151,19 @@ void handle_frame()
     } else {
         for (uint8_t i = 0; i < TSA_LINK_REPLY_CACHE; ++i) {
             const ReplySlot &slot = replies[i];
-            if (slot.reply_type != 0 && slot.seq == frame.seq && slot.cmd_type == frame.type &&
+            if (slot.reply_type != 0 && slot.seq == frame_seq() && slot.cmd_type == frame_type() &&
                 slot.cmd_crc == frame_crc) {
                 duplicates++;
                 if (slot.len == 0) {
                     reply_not_cached = true;  // a query: run it again below
                     break;
                 }
-                size_t n = 0;  // the same reply again; not executed twice
-                if (tsa_frame_encode(slot.seq, slot.reply_type, slot.payload, slot.len, reply_frame.header,
-                                     sizeof(reply_frame), &n) == TSA_OK) {
-                    uart::write(reply_frame.header, (uint8_t)n);
-                }
+                uart::write_frame(slot.seq, slot.reply_type, slot.payload, slot.len);  // the same reply again; not executed twice
                 return;
             }
         }
         if (!reply_not_cached) {
-            if (ran_before(frame.seq, frame_crc)) {
+            if (ran_before(frame_seq(), frame_crc)) {
                 if (kind != TSA_MSG_KIND_QUERY) {
                     stale_frames++;  // run already, its reply is gone: no reply (the host has moved on)
                     return;
@@ -178,12 +171,12 @@ void handle_frame()
                 duplicates++;
                 reply_not_cached = true;
             } else {
-                note_run(frame.seq, frame_crc);
+                note_run(frame_seq(), frame_crc);
             }
         }
     }
     commands::Handler handler = (commands::Handler)pgm_read_word(&command->handler);
-    handler(received.view.cmd);
+    handler(link.view.cmd);
 }
 
 // One step of service_link: decode what has arrived (at most *budget bytes, taken off it),
@@ -192,7 +185,7 @@ bool service_one(uint16_t *budget)
 {
     int ready = 0;
     if (decoder.scan < decoder.n) {
-        tsa_frame_decoder_poll(&decoder, &frame, &ready);  // bytes left over after a resync first
+        tsa_frame_decoder_poll_held(&decoder, &ready);  // bytes left over after a resync first
     }
     if (!ready) {
         // Feed only once the bytes that can complete the frame in progress are all here:
@@ -214,13 +207,14 @@ bool service_one(uint16_t *budget)
             return false;
         }
         size_t used = 0;
-        tsa_frame_decoder_feed(&decoder, bytes, available, &used, &frame, &ready);
+        tsa_frame_decoder_feed_held(&decoder, bytes, available, &used, &ready);
         uart::rx_consume((uint16_t)used);
         *budget = (uint16_t)(*budget - used);
         last_rx_tick = control::tick_count();
     }
     if (ready) {
         handle_frame();
+        tsa_frame_decoder_release(&decoder);  // handled: the bytes after it are the next frame's
     }
     return true;
 }
@@ -257,22 +251,18 @@ void set_tick_period(uint16_t tick_period_us)
 // Encode a reply, queue it and keep it in the reply cache (unless reply_not_cached).
 void reply(uint8_t type, const void *payload, uint8_t len)
 {
-    size_t n = 0;
-    uint8_t *reply_buf = reply_frame.header;
-    if (tsa_frame_encode(frame.seq, type, (const uint8_t *)payload, len, reply_buf, sizeof(reply_frame), &n) !=
-        TSA_OK) {
-        return;
+    if (!uart::write_frame(frame_seq(), type, (const uint8_t *)payload, len)) {
+        return;  // (space was checked before the frame was taken; only a payload over 96 B fails)
     }
-    uart::write(reply_buf, (uint8_t)n);  // space was checked before the frame was taken
     if (!reply_not_cached) {
         ReplySlot &slot = replies[reply_next];
         slot.reply_type = type;
-        slot.seq = frame.seq;
-        slot.cmd_type = frame.type;
+        slot.seq = frame_seq();
+        slot.cmd_type = frame_type();
         slot.cmd_crc = frame_crc;
         slot.len = len <= REPLY_CACHE_PAYLOAD ? len : 0;
         if (slot.len != 0) {
-            memcpy(slot.payload, reply_buf + TSA_FRAME_HEADER_BYTES, len);
+            memcpy(slot.payload, payload, len);
         }
         reply_next = (uint8_t)((reply_next + 1u) % TSA_LINK_REPLY_CACHE);
     }
@@ -280,7 +270,7 @@ void reply(uint8_t type, const void *payload, uint8_t len)
 
 void nak(uint8_t error, uint8_t field, uint8_t block)
 {
-    out.nak.cmd_type = frame.type;
+    out.nak.cmd_type = frame_type();
     out.nak.error = error;
     out.nak.field = field;
     out.nak.block = block;
@@ -292,7 +282,7 @@ void nak(uint8_t error, uint8_t field, uint8_t block)
 
 void ack()
 {
-    out.ack.cmd_type = frame.type;
+    out.ack.cmd_type = frame_type();
     out.ack.reserved = 0;
     control::take_effect(&out.ack.tick, &out.ack.free_slots);  // when the command took effect
     out.ack.next_row = commands::stream_next_row;

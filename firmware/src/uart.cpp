@@ -269,10 +269,14 @@ uint8_t copy_in(uint8_t head, const uint8_t *data, uint8_t n)
 
 // Frame bytes (tsa/frame.h, as tsa_frame_encode lays them out) from `head` on; the CRC runs over
 // the caller's contiguous payload, so there is no frame buffer and no second copy.
-inline void put_frame(uint8_t head, uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
+inline uint32_t frame_crc(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
 {
     const uint8_t header[3] = {len, seq, type};
-    uint32_t crc = tsa_crc32(tsa_crc32(0, header, sizeof(header)), payload, len);
+    return tsa_crc32(tsa_crc32(0, header, sizeof(header)), payload, len);
+}
+
+inline void put_frame(uint8_t head, uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len, uint32_t crc)
+{
     fw_tx_buf[head++] = TSA_FRAME_SYNC0;
     fw_tx_buf[head++] = TSA_FRAME_SYNC1;
     fw_tx_buf[head++] = len;
@@ -322,6 +326,7 @@ bool write_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
     if (len > TSA_FRAME_MAX_PAYLOAD) {
         return false;
     }
+    uint32_t crc = frame_crc(seq, type, payload, len);  // before the reservation: it holds telemetry back
     uint8_t head;
     bool ok;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
@@ -332,7 +337,7 @@ bool write_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
     if (!ok) {
         return false;
     }
-    put_frame(head, seq, type, payload, len);
+    put_frame(head, seq, type, payload, len, crc);
     commit();
     return true;
 }
@@ -354,7 +359,7 @@ bool write_unsolicited(uint8_t type, const uint8_t *payload, uint8_t len, uint16
     if (!ok) {
         return false;
     }
-    put_frame(head, seq, type, payload, len);
+    put_frame(head, seq, type, payload, len, frame_crc(seq, type, payload, len));
     commit();
     return true;
 }

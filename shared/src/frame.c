@@ -86,12 +86,20 @@ static void resync(tsa_frame_decoder_t *dec)
     drop_front(dec, k);
 }
 
-tsa_status_t tsa_frame_decoder_poll(tsa_frame_decoder_t *dec, tsa_frame_t *out, int *ready)
+/* A frame held in place (the _held calls) is dropped before anything else touches the buffer. */
+static void release_held(tsa_frame_decoder_t *dec)
 {
-    if (dec == NULL || out == NULL || ready == NULL) {
-        return TSA_ERR_NULL;
+    if (dec->held) {
+        dec->held = 0;
+        drop_front(dec, (uint8_t)(dec->buf[2] + TSA_FRAME_OVERHEAD));
     }
+}
+
+/* poll; out NULL: a complete frame is held in place at buf[0]. */
+static tsa_status_t poll_into(tsa_frame_decoder_t *dec, tsa_frame_t *out, int *ready)
+{
     *ready = 0;
+    release_held(dec);
     while (dec->scan < dec->n) {
         uint8_t i = dec->scan;
         uint8_t b = dec->buf[i];
@@ -131,14 +139,19 @@ tsa_status_t tsa_frame_decoder_poll(tsa_frame_decoder_t *dec, tsa_frame_t *out, 
                 resync(dec);
                 continue;
             }
+            dec->stats.frames_ok++;
+            *ready = 1;
+            if (out == NULL) {
+                dec->held = 1;
+                dec->scan = (uint8_t)(len + TSA_FRAME_OVERHEAD);
+                return TSA_OK;
+            }
             out->crc = crc;
             out->seq = dec->buf[3];
             out->type = dec->buf[4];
             out->len = len;
             memcpy(out->payload, dec->buf + TSA_FRAME_HEADER_BYTES, len);
-            dec->stats.frames_ok++;
             drop_front(dec, (uint8_t)(len + TSA_FRAME_OVERHEAD));
-            *ready = 1;
             return TSA_OK;
         }
         dec->scan = (uint8_t)(i + 1);
@@ -146,11 +159,35 @@ tsa_status_t tsa_frame_decoder_poll(tsa_frame_decoder_t *dec, tsa_frame_t *out, 
     return TSA_OK;
 }
 
-tsa_status_t tsa_frame_decoder_push(tsa_frame_decoder_t *dec, uint8_t byte, tsa_frame_t *out, int *ready)
+tsa_status_t tsa_frame_decoder_poll(tsa_frame_decoder_t *dec, tsa_frame_t *out, int *ready)
 {
     if (dec == NULL || out == NULL || ready == NULL) {
         return TSA_ERR_NULL;
     }
+    return poll_into(dec, out, ready);
+}
+
+tsa_status_t tsa_frame_decoder_poll_held(tsa_frame_decoder_t *dec, int *ready)
+{
+    if (dec == NULL || ready == NULL) {
+        return TSA_ERR_NULL;
+    }
+    return poll_into(dec, NULL, ready);
+}
+
+tsa_status_t tsa_frame_decoder_release(tsa_frame_decoder_t *dec)
+{
+    if (dec == NULL) {
+        return TSA_ERR_NULL;
+    }
+    release_held(dec);
+    return TSA_OK;
+}
+
+/* push; out NULL: hold a complete frame in place. */
+static tsa_status_t push_into(tsa_frame_decoder_t *dec, uint8_t byte, tsa_frame_t *out, int *ready)
+{
+    release_held(dec);
     if (dec->n >= TSA_FRAME_MAX_BYTES) {
         /* Unreachable while callers drain with poll (a held frame is never longer than its LEN
          * allows), but the bound is checked, not assumed. */
@@ -167,7 +204,15 @@ tsa_status_t tsa_frame_decoder_push(tsa_frame_decoder_t *dec, uint8_t byte, tsa_
         *ready = 0;
         return TSA_OK;
     }
-    return tsa_frame_decoder_poll(dec, out, ready);
+    return poll_into(dec, out, ready);
+}
+
+tsa_status_t tsa_frame_decoder_push(tsa_frame_decoder_t *dec, uint8_t byte, tsa_frame_t *out, int *ready)
+{
+    if (dec == NULL || out == NULL || ready == NULL) {
+        return TSA_ERR_NULL;
+    }
+    return push_into(dec, byte, out, ready);
 }
 
 /* Bytes while hunting for a header: nothing, SYNC0 or SYNC0 SYNC1 held (and parsed). The same
@@ -231,14 +276,13 @@ TSA_NO_INLINE size_t hunt(tsa_frame_decoder_t *dec, const uint8_t *data, size_t 
     return (size_t)(q - data);
 }
 
-tsa_status_t tsa_frame_decoder_feed(tsa_frame_decoder_t *dec, const uint8_t *data, size_t len, size_t *consumed,
-                                    tsa_frame_t *out, int *ready)
+/* feed; out NULL: hold a complete frame in place. */
+static void feed_into(tsa_frame_decoder_t *dec, const uint8_t *data, size_t len, size_t *consumed,
+                      tsa_frame_t *out, int *ready)
 {
     size_t i = 0;
-    if (dec == NULL || out == NULL || ready == NULL || consumed == NULL || (data == NULL && len > 0)) {
-        return TSA_ERR_NULL;
-    }
     *ready = 0;
+    release_held(dec);
     while (i < len) {
         if (dec->scan == dec->n && dec->n < 3u) {
             i = hunt(dec, data, i, len);
@@ -260,13 +304,32 @@ tsa_status_t tsa_frame_decoder_feed(tsa_frame_decoder_t *dec, const uint8_t *dat
                 continue;
             }
         }
-        tsa_frame_decoder_push(dec, data[i], out, ready);
+        push_into(dec, data[i], out, ready);
         ++i;
         if (*ready) {
             break;
         }
     }
     *consumed = i;
+}
+
+tsa_status_t tsa_frame_decoder_feed(tsa_frame_decoder_t *dec, const uint8_t *data, size_t len, size_t *consumed,
+                                    tsa_frame_t *out, int *ready)
+{
+    if (dec == NULL || out == NULL || ready == NULL || consumed == NULL || (data == NULL && len > 0)) {
+        return TSA_ERR_NULL;
+    }
+    feed_into(dec, data, len, consumed, out, ready);
+    return TSA_OK;
+}
+
+tsa_status_t tsa_frame_decoder_feed_held(tsa_frame_decoder_t *dec, const uint8_t *data, size_t len,
+                                         size_t *consumed, int *ready)
+{
+    if (dec == NULL || ready == NULL || consumed == NULL || (data == NULL && len > 0)) {
+        return TSA_ERR_NULL;
+    }
+    feed_into(dec, data, len, consumed, NULL, ready);
     return TSA_OK;
 }
 
@@ -275,6 +338,7 @@ tsa_status_t tsa_frame_decoder_timeout(tsa_frame_decoder_t *dec)
     if (dec == NULL) {
         return TSA_ERR_NULL;
     }
+    release_held(dec);
     if (dec->n > 0) {
         if (dec->n >= 2) {
             dec->stats.truncated++;
@@ -288,7 +352,10 @@ tsa_status_t tsa_frame_decoder_timeout(tsa_frame_decoder_t *dec)
 
 uint8_t tsa_frame_decoder_pending(const tsa_frame_decoder_t *dec)
 {
-    return dec == NULL ? 0 : dec->n;
+    if (dec == NULL) {
+        return 0;
+    }
+    return dec->held ? (uint8_t)(dec->n - (dec->buf[2] + TSA_FRAME_OVERHEAD)) : dec->n;
 }
 
 uint8_t tsa_frame_decoder_needed(const tsa_frame_decoder_t *dec)
@@ -297,7 +364,7 @@ uint8_t tsa_frame_decoder_needed(const tsa_frame_decoder_t *dec)
     if (dec == NULL) {
         return 1;
     }
-    if (dec->scan < dec->n) {
+    if (dec->held || dec->scan < dec->n) {
         return 0;
     }
     if (dec->n < 3) {

@@ -52,7 +52,8 @@ typedef struct {
     uint8_t buf[105]; /* TSA_FRAME_MAX_BYTES: raw bytes from SYNC0 on */
     uint8_t n;        /* bytes held in buf */
     uint8_t scan;     /* bytes of buf already parsed */
-    uint8_t pad[2];
+    uint8_t held;     /* 1: a complete frame waits at buf[0] (the _held calls) until the next call */
+    uint8_t pad;
     tsa_frame_stats_t stats;
 } tsa_frame_decoder_t;
 
@@ -82,11 +83,22 @@ tsa_status_t tsa_frame_decoder_feed(tsa_frame_decoder_t *dec, const uint8_t *dat
  * because one pushed byte can complete more than one held frame. */
 tsa_status_t tsa_frame_decoder_poll(tsa_frame_decoder_t *dec, tsa_frame_t *out, int *ready);
 
+/* In place, for a receiver short of RAM: as feed and poll, but a complete frame stays where it
+ * was decoded, at the start of dec->buf (LEN buf[2], SEQ buf[3], TYPE buf[4], the payload from
+ * buf + TSA_FRAME_HEADER_BYTES, then the CRC), instead of a copy into a tsa_frame_t. It is held
+ * until tsa_frame_decoder_release or the next feed, push, poll or timeout call, which drop it
+ * first; the bytes held after it stay for the next poll. */
+tsa_status_t tsa_frame_decoder_feed_held(tsa_frame_decoder_t *dec, const uint8_t *data, size_t len,
+                                         size_t *consumed, int *ready);
+tsa_status_t tsa_frame_decoder_poll_held(tsa_frame_decoder_t *dec, int *ready);
+tsa_status_t tsa_frame_decoder_release(tsa_frame_decoder_t *dec);
+
 /* The line went quiet mid-frame: count the held partial frame as truncated and rescan it.
  * Harmless when nothing is held. Call tsa_frame_decoder_poll afterwards. */
 tsa_status_t tsa_frame_decoder_timeout(tsa_frame_decoder_t *dec);
 
-/* Bytes of a partial frame currently held (0 when idle between frames). */
+/* Bytes of a partial frame currently held (0 when idle between frames; a held complete frame
+ * does not count). */
 uint8_t tsa_frame_decoder_pending(const tsa_frame_decoder_t *dec);
 
 /* How many more bytes could complete the frame in progress (0: held bytes are still unparsed,
