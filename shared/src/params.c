@@ -470,10 +470,13 @@ tsa_status_t tsa_params_telemetry_line_percent(uint16_t tick_period_us, uint16_t
 
 uint32_t tsa_params_baud(uint8_t baud_code)
 {
-    switch (baud_code) {
-    case TSA_BAUD_1000000: return 1000000UL;
-    case TSA_BAUD_500000: return 500000UL;
-    case TSA_BAUD_250000: return 250000UL;
-    default: return 0;
+    /* Comparisons, not a switch: GCC turns the switch into a lookup table, which avr-gcc places
+     * in RAM (.data). */
+    if (baud_code == TSA_BAUD_1000000) {
+        return 1000000UL;
     }
+    if (baud_code == TSA_BAUD_500000) {
+        return 500000UL;
+    }
+    return baud_code == TSA_BAUD_250000 ? 250000UL : 0;
 }
