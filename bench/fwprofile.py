@@ -29,7 +29,7 @@ RECORD_DTYPE = np.dtype([("cycle", "<u8"), ("pc", "<u4"), ("flags", "<u4"), ("re
 FLAG_SLEEPING = 1
 
 #: (category, the functions it takes). A function is named as ``inline_chains`` names a frame:
-#: qualified when it has its own code (``uart::write``), unqualified where it is only inlined
+#: qualified when it has its own code (``uart::write_frame``), unqualified where it is only inlined
 #: (``handle_frame``, ``service_one``); a name ending in ``*`` takes every function it begins.
 #: The innermost frame that is a category's function decides; every name must be a function of
 #: the ELF (``check_categories``), so a renamed firmware function cannot empty a category.
@@ -39,9 +39,8 @@ CATEGORIES: list[tuple[str, tuple[str, ...]]] = [
     ("encoder ISR", ("__vector_9",)),
     ("TWI ISR", ("__vector_39",)),
     ("CRC", ("tsa_crc32", "tsa_crc16")),
-    ("frame encode", ("tsa_frame_encode", "tsa_frame_put_crc")),
     ("TX ring copy (uart::write*, put_frame)", (
-        "uart::write", "uart::write_unsolicited", "uart::put_frame", "uart::copy_in", "uart::reserve_locked",
+        "uart::write_frame", "uart::write_unsolicited", "uart::put_frame", "copy_in", "reserve_locked", "frame_crc",
         "uart::commit", "uart::tx_free", "uart::tx_empty")),
     ("stream parse (frame decoder)", ("tsa_frame_decoder_*",)),
     ("stream command (cmd_stream, to_turns, stream_push)", (

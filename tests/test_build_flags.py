@@ -141,10 +141,10 @@ def test_core_build_ram_within_60_percent() -> None:
 def test_full_build_ram_within_the_models_budget() -> None:
     # The full build adds the model spaces (Preisach L <= 15 + TCS table + shared staging,
     # docs/firmware.md "RAM"): a measured budget for that configuration, not the base one. Its
-    # stack margin is checked by tests/test_fw_models.py (DIAG stack high-water). 7,300 B (bench/
-    # budgets.toml fw_static_ram) keeps 256 B of stack free at a ~616 B peak (505 B measured on
-    # the 1 kHz stream with the IMU, adaptive space, heater and current sense built in).
-    assert _build_data_bytes("firmware") <= 7300
+    # stack margin is checked by tests/test_fw_models.py (DIAG stack high-water). 7,250 B (bench/
+    # budgets.toml fw_static_ram) keeps 256 B of stack free at the deepest measured stack, 570 B
+    # (the IMU loop at 1 kHz with telemetry every tick), with 46 B to spare.
+    assert _build_data_bytes("firmware") <= 7250
 
 
 def test_core_build_leaves_the_model_storage_out() -> None:

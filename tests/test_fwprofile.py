@@ -40,7 +40,7 @@ def test_a_category_naming_a_function_the_elf_lacks_is_an_error(prof_elf: Path,
 
 def test_inlined_functions_are_named_unqualified(prof_elf: Path) -> None:
     names = fwprofile.elf_functions(prof_elf)
-    assert {"handle_frame", "service_one", "idle", "uart::write", "__vector_17"} <= names
+    assert {"handle_frame", "service_one", "idle", "uart::write_frame", "__vector_17"} <= names
     assert "uart::read" not in names
 
 

@@ -15,14 +15,11 @@ bool available();  // a received byte is waiting
 uint16_t rx_count();  // bytes waiting
 // The RX ISR wakes the main loop once this many bytes wait (1 = every byte).
 void set_rx_wake_threshold(uint8_t bytes);
-// Queue n bytes: all or nothing (false when the ring lacks space). Never blocks. Main loop and
-// tick may both write (see write_unsolicited).
-bool write(const uint8_t *data, uint8_t n);
 // Queue a whole frame (tsa/frame.h layout, as tsa_frame_encode makes it) without a frame buffer:
 // all or nothing, false when the ring lacks len + TSA_FRAME_OVERHEAD bytes. Never blocks.
 bool write_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len);
 // Main loop: hold n bytes of the TX ring for the reply of the command about to be handled (false:
-// not n + also_free bytes free; nothing is held then). write()/write_frame() take the held room;
+// not n + also_free bytes free; nothing is held then). write_frame() takes the held room;
 // release_reply_room() returns it when no reply was written. The tick's telemetry never takes
 // held room, so a checked reply always fits, and telemetry needs only its own bytes when no
 // command is being handled. also_free: room the tick may need meanwhile (a telemetry frame).

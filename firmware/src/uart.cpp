@@ -304,23 +304,6 @@ bool claim_reply_room(uint8_t n, uint8_t also_free)
 
 void release_reply_room() { reply_claim = 0; }  // one byte: atomic
 
-bool write(const uint8_t *data, uint8_t n)
-{
-    uint8_t head;
-    bool ok;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
-    {
-        ok = reserve_locked(n, 0, &head);
-        reply_claim = 0;  // the main loop's reply takes the room it claimed
-    }
-    if (!ok) {
-        return false;
-    }
-    copy_in(head, data, n);
-    commit();
-    return true;
-}
-
 bool write_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
 {
     if (len > TSA_FRAME_MAX_PAYLOAD) {
