@@ -61,16 +61,21 @@ def _diag_figures(d: dict[str, Any], tag: str) -> list[dict]:
     ]
 
 
+def start_hold_phase(link: Any) -> None:
+    """Phase "hold" (the budget's fw_tick_cpu_load_4ch_1khz_hold): four channels at 1 kHz moving to
+    hold setpoints (efforts not saturated, encoders counting), telemetry every 10th tick; the
+    diagnostic counters read once, so the next get_diag measures from here."""
+    _setup_1khz(link)
+    link.call("set_telemetry", decimation=10)
+    link.call("set_setpoint", value=[20.0, -20.0, 10.0, -10.0], mask=0xF)
+    link.wait(0.05)
+    link.call("get_diag")
+
+
 def _tick_figures(elf: Path) -> list[dict]:
     with SimulatedBoard(elf=elf) as board:
         link = _link(board)
-        _setup_1khz(link)
-        # Phase "hold": four channels moving to hold setpoints (efforts not saturated, encoders
-        # counting), telemetry every 10th tick.
-        link.call("set_telemetry", decimation=10)
-        link.call("set_setpoint", value=[20.0, -20.0, 10.0, -10.0], mask=0xF)
-        link.wait(0.05)
-        link.call("get_diag")
+        start_hold_phase(link)
         link.wait(0.5)
         hold = link.call("get_diag")
         # Phase "telemetry": telemetry at every tick, no commands: what the UART carries.

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from bench import fwprofile
-from bench.firmware import _link, _setup_1khz
+from bench.firmware import _link, start_hold_phase
 from tsactl.simboard.harness import SimulatedBoard, project_root
 
 F_CPU_HZ = 16e6
@@ -75,11 +75,7 @@ def measure(elf: Path, seconds: float = 0.5) -> tuple[dict, np.ndarray, float, f
             del os.environ["TSA_PCPROF_OUT"], os.environ["TSA_PCPROF_PERIOD"]
         with board:
             link = _link(board)
-            _setup_1khz(link)
-            link.call("set_telemetry", decimation=10)
-            link.call("set_setpoint", value=[20.0, -20.0, 10.0, -10.0], mask=0xF)
-            link.wait(0.05)
-            link.call("get_diag")
+            start_hold_phase(link)
             c0 = board.sim_time_s() * F_CPU_HZ
             link.wait(seconds)
             diag = link.call("get_diag")

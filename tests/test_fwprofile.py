@@ -9,16 +9,6 @@ import pytest
 
 from bench import fwprofile
 
-ROOT = Path(__file__).resolve().parent.parent
-PROF_ELF = ROOT / "build" / "firmware-prof" / "tsa_firmware.elf"
-
-
-@pytest.fixture(scope="module")
-def prof_elf() -> Path:
-    if not PROF_ELF.is_file():
-        pytest.fail(f"needs {PROF_ELF}: run `make firmware-prof`")
-    return PROF_ELF
-
 
 def test_every_category_function_is_in_the_profiling_elf(prof_elf: Path) -> None:
     assert fwprofile.missing_functions(prof_elf) == {}

@@ -12,6 +12,7 @@
 
 #include <stdint.h>
 
+#include "tsa/manipulator.h"
 #include "tsa/params.h"
 #include "tsa/messages.h"
 #include "tsa/status.h"
@@ -29,6 +30,17 @@ tsa_status_t mask_of(uint8_t mask, const tsa_params_channel_t ch[TSA_NUM_CHANNEL
 // string or a twist direction changed (a caller in the tick could remake it under a main-loop row).
 tsa_status_t to_turns(const tsa_params_channel_t ch[TSA_NUM_CHANNELS], float beta_rad, float alpha_rad,
                       float turns[3], bool *clamped);
+// The model's parameters of the arm: Table 2.2's X0, delta, R and channel 0's string (the three
+// TSAs are the model's identical ones), as the inverse and the IMU loop's forward model use them.
+inline void arm_params(const tsa_params_channel_t ch[TSA_NUM_CHANNELS], tsa_manip_params_t *p)
+{
+    p->tsa.L0_m = ch[0].tsa_L0_m;
+    p->tsa.r0_m = ch[0].tsa_r0_m;
+    p->tsa.variable_radius = ch[0].tsa_variable_radius;
+    p->X0_m = TSA_ROBOT_X0_M;
+    p->delta_m = TSA_ROBOT_DELTA_M;
+    p->R_m = TSA_ROBOT_ARM_R_M;
+}
 // Sets TSA_FAULT_SP_CLAMPED on the arm's channels (between ticks).
 void flag_clamped();
 

@@ -113,12 +113,7 @@ __attribute__((noinline)) bool desired_bend(int32_t hold[3], bool *arrived, floa
         }
     }
     tsa_manip_params_t p;
-    p.tsa.L0_m = ch[0].tsa_L0_m;
-    p.tsa.r0_m = ch[0].tsa_r0_m;
-    p.tsa.variable_radius = ch[0].tsa_variable_radius;
-    p.X0_m = TSA_ROBOT_X0_M;
-    p.delta_m = TSA_ROBOT_DELTA_M;
-    p.R_m = TSA_ROBOT_ARM_R_M;
+    bend::arm_params(ch, &p);
     float theta[3];
     *arrived = true;
     for (uint8_t c = 0; c < 3; ++c) {

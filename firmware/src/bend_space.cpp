@@ -40,12 +40,7 @@ tsa_status_t make_plan(const tsa_params_channel_t ch[TSA_NUM_CHANNELS])
 {
     // The three TSAs share channel 0's string (the model's identical TSAs); each its own twist direction.
     tsa_manip_params_t p;
-    p.tsa.L0_m = ch[0].tsa_L0_m;
-    p.tsa.r0_m = ch[0].tsa_r0_m;
-    p.tsa.variable_radius = ch[0].tsa_variable_radius;
-    p.X0_m = TSA_ROBOT_X0_M;
-    p.delta_m = TSA_ROBOT_DELTA_M;
-    p.R_m = TSA_ROBOT_ARM_R_M;
+    arm_params(ch, &p);
     const int8_t direction[3] = {ch[0].tsa_direction, ch[1].tsa_direction, ch[2].tsa_direction};
     plan_ready = false;
     tsa_status_t st = tsa_manip_inverse3_prepare(&p, direction, &plan);
