@@ -52,3 +52,17 @@ def test_status_line_names_the_state_and_the_correction() -> None:
     assert "fault_stale" in line and "enabled" in line and "active" not in line
     assert "(1.50, -0.25) deg" in line and "7 reports" in line
     assert set(bits) == {"enabled", "active", "integrating", "saturated", "fault_stale", "fault_absent"}
+
+
+def test_params_check_counts_the_bend_section_and_refuses_a_bad_one(tmp_path) -> None:
+    from click.testing import CliRunner
+
+    from tsactl.cli import main
+
+    res = CliRunner().invoke(main, ["params", "check", "params/arm_imu_loop.toml"])
+    n = len(paramfile.fields("bend"))
+    assert res.exit_code == 0 and f"0 global fields, 0 channel fields, {n} bend fields" in res.output
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[bend]\nenabled = 1\nlimit_deg = 0.0\n")
+    res = CliRunner().invoke(main, ["params", "check", str(bad)])
+    assert res.exit_code != 0 and "a loop allowed no correction corrects nothing" in res.output

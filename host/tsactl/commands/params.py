@@ -43,7 +43,9 @@ def check(file: Path) -> None:
 
     ps = paramfile.load(file)
     paramfile.validate(ps, p.param_defaults("global"), {c: p.param_defaults("channel") for c in CHANNEL_NUMBERS}, file)
-    click.echo(f"{file}: ok ({len(ps.global_)} global fields, {sum(len(v) for v in ps.channels.values())} channel fields)")
+    counts = [f"{len(ps.global_)} global fields", f"{sum(len(v) for v in ps.channels.values())} channel fields"]
+    counts += [f"{len(values)} {name} fields" for name, values in (("adaptive", ps.adaptive), ("bend", ps.bend)) if values]
+    click.echo(f"{file}: ok ({', '.join(counts)})")
 
 
 @params.command("push")
