@@ -134,7 +134,9 @@ def test_inverse_round_trip(p, fractions, direction):
     back = models.turns_from_contraction(c, p, direction)
     tol = 1e-4 if p.variable_radius else 2e-5
     np.testing.assert_allclose(back, turns, rtol=tol, atol=1e-5 * max_turns(p, 1.0))
-    assert np.all(np.sign(back[c > 0]) == direction)
+    # the direction is kept wherever the contraction is a normal float32: below that (a subnormal
+    # contraction, e.g. 2.8e-45 m) the product under (2.40)'s square root underflows to 0 turns
+    assert np.all(np.sign(back[c >= np.finfo(np.float32).tiny]) == direction)
 
 
 @settings(max_examples=40, deadline=None)
