@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import pytest
+
+# Tests send SIGINT to the tsactl processes they start (Ctrl-C). A suite started as a background
+# job of a non-interactive shell inherits SIGINT ignored, and so would every child, which would
+# then never see it: the suite's processes take SIGINT as a terminal's foreground job does.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 PROF_ELF = Path(__file__).resolve().parent.parent / "build" / "firmware-prof" / "tsa_firmware.elf"
 
