@@ -112,7 +112,12 @@ def tick_parts(elf: Path, samples: np.ndarray, c0: float, c1: float) -> dict[str
     # one tick: a run of the tick's own samples with no gap of a quarter period (a tick's library
     # calls and nested interrupts are far shorter, the idle time between ticks far longer)
     ticks = np.flatnonzero(in_tick)
-    breaks = np.flatnonzero(np.diff(cyc[ticks]) > PERIOD_CYCLES // 4)
+    # ... and no main-loop sample between two of them: the main loop cannot run inside the tick's
+    # ISR, so one there means a stale return address on the stack made a main-loop sample look
+    # like the tick's (two windows, not one)
+    main_loop = np.array([not t and ("idle" in o or "main" in o) for t, o in zip(in_tick, own)])
+    seen_main = np.cumsum(main_loop)[ticks]
+    breaks = np.flatnonzero((np.diff(cyc[ticks]) > PERIOD_CYCLES // 4) | (np.diff(seen_main) > 0))
     firsts = ticks[np.r_[0, breaks + 1]]
     lasts = ticks[np.r_[breaks, ticks.size - 1]]
     window = np.zeros(cyc.size, bool)
