@@ -424,9 +424,9 @@ def test_pty_url_file_and_truth_csv(fw: Path, tmp_path: Path) -> None:
             proc.kill()
     lines = csv.read_text().splitlines()
     header = lines[0].split(",")
-    expected = ("turns", "omega_rad_s", "contraction_m", "force_N", "volts", "count", "duty_in1", "duty_in2", "current_A", "g2_awake",
-                "angle_deg", "length_mm", "coils", "sensor_V", "bend_deg", "direction_deg", "temp_C", "strain_pct",
-                "resistance_ohm")  # docs/simulator.md
+    expected = ("turns", "omega_rad_s", "contraction_m", "force_N", "volts", "count", "duty_in1", "duty_in2", "current_A",
+                "g2_awake", "angle_deg", "length_mm", "coils", "sensor_V", "bend_deg", "direction_deg", "temp_C",
+                "strain_pct", "resistance_ohm")  # docs/simulator.md
     assert header[0] == "t_s" and len(header) == 1 + 4 * len(expected)
     assert header[1 : 1 + len(expected)] == [f"ch0.{name}" for name in expected]
     t = np.array([float(r.split(",")[0]) for r in lines[1:]])
