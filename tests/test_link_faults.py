@@ -22,8 +22,8 @@ from tsactl.device.board import Board, WireCodec, safe_window
 from tsactl.device.link import Link, LinkConfig, LinkTimeout
 from tsactl.device.transport import FaultChannel, FaultRates, FaultyTransport
 
-# Real sockets and threads: 150 commands (TSACTL_FAULT_COMMANDS=N for more; TSACTL_VIRTUAL_FAULT_COMMANDS for the virtual
-# test's count, about 7 minutes). Virtual time: 10,000 in make test.
+# Real sockets and threads: 150 commands in make test (TSACTL_FAULT_COMMANDS=N for more; 10,000 take
+# about 7 minutes). Virtual time: 10,000 in make test (TSACTL_VIRTUAL_FAULT_COMMANDS).
 QUICK_COUNT = int(os.environ.get("TSACTL_FAULT_COMMANDS", "150"))
 VIRTUAL_COUNT = int(os.environ.get("TSACTL_VIRTUAL_FAULT_COMMANDS", "10000"))
 ONE_WAY_S = 0.0005  # latency of each direction in the virtual line (USB frames, host scheduling)
