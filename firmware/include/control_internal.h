@@ -154,9 +154,10 @@ inline void note_effect_locked()
 
 // ---- the telemetry frame (telemetry.cpp) ----
 
-// Tick: build this tick's telemetry frame and queue it in the TX ring (counted in
-// telemetry_dropped when the line has no room).
-void send_telemetry();
+// Tick: build this tick's telemetry frame for the main loop to queue (control::send_pending_telemetry);
+// a frame still waiting from the last telemetry tick is queued first, here (frames dropped when
+// the line has no room are counted in telemetry_dropped).
+void queue_telemetry();
 // The active global block (sensor transfer functions); called with interrupts off.
 void telemetry_params_locked(const tsa_params_global_t *g);
 extern uint32_t telemetry_dropped;

@@ -429,7 +429,7 @@ inline void run_tick(bool catching_up)
         // A tick run late, right after the one before (the CPU fell behind: a burst of
         // interrupts), sends no frame: the ticks catch up instead of losing periods.
         if (loop_gap < loop_starved_ticks && !catching_up) {
-            send_telemetry();
+            queue_telemetry();
         } else {
             telemetry_dropped++;  // the main loop (and the watchdog) first
         }

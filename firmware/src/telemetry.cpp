@@ -1,10 +1,12 @@
 // The telemetry frame of each decimation period. The tick builds it in the wire layout (counts,
-// effort in mV by an integer multiply) and queues it in the TX ring itself
-// (uart::write_unsolicited), so a main loop busy with stream commands for a few ticks does not
-// make it skip frames, and no frame is kept in RAM.
+// effort in mV by an integer multiply) into `pending`; the main loop CRCs it and queues it in the
+// TX ring (send_pending_telemetry), so the CRC and the copy (~3,200 cycles at 1 kHz) stay out of
+// the tick. A main loop that has not come to a frame by the next telemetry tick (busy with stream
+// commands) does not make it skip: that tick queues the waiting frame itself, then builds its own.
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
+#include <util/atomic.h>
 
 #include "control_internal.h"
 #include "current.h"
@@ -40,6 +42,20 @@ uint16_t ms_per_tick_q8;                   // tick period in ms x 256 (the IMU r
 
 int16_t centi(float v);
 
+struct TelemetryFrame {
+    tsa_msg_telemetry_t base;
+    tsa_msg_telemetry_current_t current;
+};
+static_assert(offsetof(TelemetryFrame, current) == sizeof(tsa_msg_telemetry_t), "the tail follows the frame");
+
+// The last telemetry tick's frame until the main loop queues it. States: the tick fills an EMPTY
+// (or, late, a FULL) frame and makes it FULL; the main loop takes a FULL one to SENDING in the
+// same atomic block that reserves its TX ring bytes, and to EMPTY once they are written.
+enum : uint8_t { PENDING_EMPTY, PENDING_FULL, PENDING_SENDING };
+TelemetryFrame pending;
+uint8_t pending_len;
+volatile uint8_t pending_state;
+
 // The telemetry frame of this tick, in the wire layout (the tick's own integers; effort in mV by
 // an integer multiply; sensor fields converted only when their reading changed).
 __attribute__((noinline)) void build_telemetry(tsa_msg_telemetry_t *out)  // its own frame: fewer spills
@@ -52,6 +68,7 @@ __attribute__((noinline)) void build_telemetry(tsa_msg_telemetry_t *out)  // its
     int16_t *mv = t.effort_mv;
     uint8_t *faults = t.faults;
     uint8_t drive = 0;
+    static_assert(TSA_DRIVE_BITS * TSA_NUM_CHANNELS == 8, "the drive states fill one byte");
     for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c, ++s, ++g) {
         *sp++ = s->setpoint;
         *pos++ = s->position;
@@ -59,7 +76,8 @@ __attribute__((noinline)) void build_telemetry(tsa_msg_telemetry_t *out)  // its
         // and >> 16 is a byte move
         *mv++ = (int16_t)(((int32_t)s->duty * g->mv_per_duty_q16 + 0x8000L) >> 16);
         *faults++ = (uint8_t)s->faults;  // bits 0-7 (STATUS carries DRIVER)
-        drive |= (uint8_t)(s->drive << (TSA_DRIVE_BITS * c));
+        // constant shifts (a shift by 2c is a loop here): channel c ends in bits 2c+1..2c
+        drive = (uint8_t)((drive >> TSA_DRIVE_BITS) | (s->drive << (8 - TSA_DRIVE_BITS)));
     }
     t.drive = drive;
     sensors::Raw r;
@@ -79,13 +97,14 @@ __attribute__((noinline)) void build_telemetry(tsa_msg_telemetry_t *out)  // its
                                    : (uint16_t)lrintf(mm <= 0.0f ? 0.0f : (mm >= 655.34f ? 65534.0f : mm * 100.0f));
     }
     m.valid = 1;
-    // FSR codes packed 10 bits each (messages.h); bit 31: not all three sampled yet, or off.
-    uint32_t fsr = (uint32_t)(r.fsr_code[0] & 0x3FFu) | (uint32_t)(r.fsr_code[1] & 0x3FFu) << 10 |
-                   (uint32_t)(r.fsr_code[2] & 0x3FFu) << 20;
-    if (r.fsr_valid != 0x07u) {
-        fsr |= 0x80000000UL;
-    }
-    memcpy(t.fsr_codes, &fsr, sizeof(t.fsr_codes));
+    // FSR codes packed 10 bits each, least significant byte first (messages.h): bits 0-9, 10-19,
+    // 20-29; bit 31: not all three sampled yet, or off. Byte by byte (a 32-bit shift by 10 or 20
+    // is a loop here).
+    uint16_t f0 = r.fsr_code[0] & 0x3FFu, f1 = r.fsr_code[1] & 0x3FFu, f2 = r.fsr_code[2] & 0x3FFu;
+    t.fsr_codes[0] = (uint8_t)f0;
+    t.fsr_codes[1] = (uint8_t)((f0 >> 8) | (f1 << 2));
+    t.fsr_codes[2] = (uint8_t)((f1 >> 6) | (f2 << 4));
+    t.fsr_codes[3] = (uint8_t)((f2 >> 4) | (r.fsr_valid != 0x07u ? 0x80u : 0u));
     t.sensor_adc0_centi = m.adc0_centi;
     t.length_centi_mm = m.length_centi;
     models::Telemetry model;
@@ -120,6 +139,29 @@ int16_t centi(float v)
 }
 
 
+// This tick's frame and, with telemetry_current, its current tail right after it (messages.h);
+// returns its length.
+uint8_t build_frame(TelemetryFrame *frame)
+{
+    build_telemetry(&frame->base);
+    if (!global_params->telemetry_current) {
+        return (uint8_t)sizeof(frame->base);
+    }
+    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+        frame->current.current_ma[c] = current::milliamps(c);
+    }
+    return (uint8_t)sizeof(*frame);
+}
+
+// Never the room held for a command's reply (uart::claim_reply_room): on a saturated line
+// replies still go out and telemetry frames are dropped (counted, DIAG.telemetry_dropped).
+void queue_now(const TelemetryFrame &frame, uint8_t len)
+{
+    if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, len, 0)) {
+        telemetry_dropped++;
+    }
+}
+
 }  // namespace
 
 namespace control {
@@ -132,28 +174,45 @@ void telemetry_params_locked(const tsa_params_global_t *g)
     sensor_memo.valid = 0;  // new transfer functions
 }
 
-__attribute__((noinline)) void send_telemetry()
+__attribute__((noinline)) void queue_telemetry()
 {
-    // The frame and, with telemetry_current, its current tail right after it (messages.h).
-    struct {
-        tsa_msg_telemetry_t base;
-        tsa_msg_telemetry_current_t current;
-    } frame;
-    static_assert(offsetof(decltype(frame), current) == sizeof(tsa_msg_telemetry_t), "the tail follows the frame");
-    build_telemetry(&frame.base);
-    uint8_t len = (uint8_t)sizeof(frame.base);
-    if (global_params->telemetry_current) {
-        for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-            frame.current.current_ma[c] = current::milliamps(c);
-        }
-        len = (uint8_t)sizeof(frame);
+    uint8_t waiting = pending_state;
+    if (waiting == PENDING_SENDING) {
+        // The main loop is copying the previous frame; its bytes are reserved ahead of these.
+        TelemetryFrame frame;
+        queue_now(frame, build_frame(&frame));
+        return;
     }
-    // Never the room held for a command's reply (uart::claim_reply_room): on a saturated line
-    // replies still go out and telemetry frames are dropped (counted, DIAG.telemetry_dropped).
-    if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, len, 0)) {
-        telemetry_dropped++;
+    if (waiting == PENDING_FULL) {
+        queue_now(pending, pending_len);  // the main loop did not come to it in a decimation period
     }
+    pending_len = build_frame(&pending);
+    pending_state = PENDING_FULL;
 }
 
 }  // namespace internal
+
+uint8_t telemetry_waiting_bytes()
+{
+    return pending_state == PENDING_FULL ? (uint8_t)(pending_len + TSA_FRAME_OVERHEAD) : 0u;
+}
+
+bool send_pending_telemetry()
+{
+    uart::UnsolicitedSlot slot;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        if (pending_state != PENDING_FULL) {
+            return true;
+        }
+        if (!uart::reserve_unsolicited_locked(pending_len, 0, &slot)) {
+            return false;  // no room yet: it waits (the next telemetry tick queues it, or drops it)
+        }
+        pending_state = PENDING_SENDING;
+    }
+    uart::put_unsolicited(slot, TSA_MSG_ID_TELEMETRY, (const uint8_t *)&pending, pending_len);
+    pending_state = PENDING_EMPTY;
+    return true;
+}
+
 }  // namespace control
