@@ -129,14 +129,8 @@ struct Snapshot {
 void snapshot(Snapshot *out);
 uint32_t tick_count();
 
-// Telemetry: every decimation period the tick builds a tsa_msg_telemetry_t frame; the main loop
-// CRCs it and queues it in the UART's TX ring (never taking the room of a reply; dropped frames
-// counted in telemetry_dropped). A frame the main loop has not come to by the next telemetry tick
-// is queued by that tick (telemetry.cpp).
-// Main loop: queue the frame waiting, if any; false when it still waits for TX room (commands
-// wait too, so that replies do not take its room).
-bool send_pending_telemetry();
-uint8_t telemetry_waiting_bytes();  // the waiting frame's bytes on the line; 0: none waits
+// Telemetry: every decimation period the tick queues a tsa_msg_telemetry_t frame in the UART's
+// TX ring itself (never taking the room of a reply; skipped frames counted in telemetry_dropped).
 
 struct Timing {
     uint32_t cycles_sum, count;  // since the last take_timing(reset=true)

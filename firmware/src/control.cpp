@@ -354,7 +354,7 @@ int32_t to_counts(uint8_t c, float turns)
 }
 
 // One control period: encoders, sensors, models, channels, lease, telemetry, timing.
-inline void run_tick(bool catching_up)
+inline void run_tick(bool catching_up, TelemetryOut *telemetry)
 {
     int16_t raw[TSA_NUM_CHANNELS];
     encoder::snapshot(raw);
@@ -429,7 +429,7 @@ inline void run_tick(bool catching_up)
         // A tick run late, right after the one before (the CPU fell behind: a burst of
         // interrupts), sends no frame: the ticks catch up instead of losing periods.
         if (loop_gap < loop_starved_ticks && !catching_up) {
-            queue_telemetry();
+            build_telemetry_frame(telemetry);
         } else {
             telemetry_dropped++;  // the main loop (and the watchdog) first
         }
@@ -477,7 +477,12 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
     bool catching_up = false;
     do {
         tick_late = 0;
-        run_tick(catching_up);
+        TelemetryOut telemetry;
+        telemetry.len = 0;
+        run_tick(catching_up, &telemetry);
+        // The frame's CRC and bytes after the tick's timing: a compare match meanwhile runs the
+        // next tick right after (its timing counts from its compare match, so the wait shows).
+        queue_telemetry(telemetry);
         catching_up = true;
     } while (tick_late);
     in_tick = 0;

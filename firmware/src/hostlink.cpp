@@ -303,9 +303,6 @@ void service_link()
 {
     uint16_t bytes_left = FW_RX_DECODE_BYTES_PER_PASS;
     for (uint8_t frames = 0; frames < 16; ++frames) {
-        if (!control::send_pending_telemetry()) {
-            return;  // a telemetry frame waits for room: no reply takes it first
-        }
         if (!uart::claim_reply_room(TSA_FRAME_MAX_BYTES, telemetry_room_wanted())) {
             return;
         }

@@ -38,10 +38,6 @@ void idle()
         return;
     }
     fw_wake_flag = 0;
-    uint8_t telemetry_bytes = control::telemetry_waiting_bytes();
-    if (telemetry_bytes != 0 && uart::tx_free() >= telemetry_bytes) {
-        return;  // a tick built a frame after the loop's last look, and it fits
-    }
     uint8_t need = hostlink::rx_bytes_needed();
     uart::set_rx_wake_threshold(need);
     uint16_t tx_free = uart::tx_free();
@@ -94,12 +90,9 @@ int main()
         }
         sysdiag::loop_passes++;
         control::note_loop_pass();
-        control::send_pending_telemetry();  // before a command's work, after each long step
         hostlink::service_link();
-        control::send_pending_telemetry();
         imu::poll();
         bend_loop::poll();
-        control::send_pending_telemetry();
         storage::save_step();
 #if TSA_FW_ADAPTIVE
         hx711::poll();

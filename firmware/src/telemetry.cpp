@@ -1,8 +1,9 @@
 // The telemetry frame of each decimation period. The tick builds it in the wire layout (counts,
-// effort in mV by an integer multiply) into `pending`; the main loop CRCs it and queues it in the
-// TX ring (send_pending_telemetry), so the CRC and the copy (~3,200 cycles at 1 kHz) stay out of
-// the tick. A main loop that has not come to a frame by the next telemetry tick (busy with stream
-// commands) does not make it skip: that tick queues the waiting frame itself, then builds its own.
+// effort in mV by an integer multiply) and reserves its bytes in the TX ring; the tick interrupt
+// then writes them (CRC-32 and copy, ~3,200 cycles) after the tick's work and timing, where a
+// compare match runs the next tick right after it (control.cpp). The tick queues the frame
+// itself, so a main loop busy with stream commands for a few ticks does not make it skip frames,
+// and no frame is kept in RAM.
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -42,19 +43,6 @@ uint16_t ms_per_tick_q8;                   // tick period in ms x 256 (the IMU r
 
 int16_t centi(float v);
 
-struct TelemetryFrame {
-    tsa_msg_telemetry_t base;
-    tsa_msg_telemetry_current_t current;
-};
-static_assert(offsetof(TelemetryFrame, current) == sizeof(tsa_msg_telemetry_t), "the tail follows the frame");
-
-// The last telemetry tick's frame until the main loop queues it. States: the tick fills an EMPTY
-// (or, late, a FULL) frame and makes it FULL; the main loop takes a FULL one to SENDING in the
-// same atomic block that reserves its TX ring bytes, and to EMPTY once they are written.
-enum : uint8_t { PENDING_EMPTY, PENDING_FULL, PENDING_SENDING };
-TelemetryFrame pending;
-uint8_t pending_len;
-volatile uint8_t pending_state;
 
 // The telemetry frame of this tick, in the wire layout (the tick's own integers; effort in mV by
 // an integer multiply; sensor fields converted only when their reading changed).
@@ -139,29 +127,6 @@ int16_t centi(float v)
 }
 
 
-// This tick's frame and, with telemetry_current, its current tail right after it (messages.h);
-// returns its length.
-uint8_t build_frame(TelemetryFrame *frame)
-{
-    build_telemetry(&frame->base);
-    if (!global_params->telemetry_current) {
-        return (uint8_t)sizeof(frame->base);
-    }
-    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-        frame->current.current_ma[c] = current::milliamps(c);
-    }
-    return (uint8_t)sizeof(*frame);
-}
-
-// Never the room held for a command's reply (uart::claim_reply_room): on a saturated line
-// replies still go out and telemetry frames are dropped (counted, DIAG.telemetry_dropped).
-void queue_now(const TelemetryFrame &frame, uint8_t len)
-{
-    if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, len, 0)) {
-        telemetry_dropped++;
-    }
-}
-
 }  // namespace
 
 namespace control {
@@ -174,45 +139,26 @@ void telemetry_params_locked(const tsa_params_global_t *g)
     sensor_memo.valid = 0;  // new transfer functions
 }
 
-__attribute__((noinline)) void queue_telemetry()
+__attribute__((noinline)) void build_telemetry_frame(TelemetryOut *out)
 {
-    uint8_t waiting = pending_state;
-    if (waiting == PENDING_SENDING) {
-        // The main loop is copying the previous frame; its bytes are reserved ahead of these.
-        TelemetryFrame frame;
-        queue_now(frame, build_frame(&frame));
-        return;
+    build_telemetry(&out->frame.base);
+    uint8_t len = (uint8_t)sizeof(out->frame.base);
+    if (global_params->telemetry_current) {
+        for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+            out->frame.current.current_ma[c] = current::milliamps(c);
+        }
+        len = (uint8_t)sizeof(out->frame);
     }
-    if (waiting == PENDING_FULL) {
-        queue_now(pending, pending_len);  // the main loop did not come to it in a decimation period
+    // Never the room held for a command's reply (uart::claim_reply_room): on a saturated line
+    // replies still go out and telemetry frames are dropped (counted, DIAG.telemetry_dropped).
+    bool reserved;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { reserved = uart::reserve_unsolicited_locked(len, 0, &out->slot); }
+    if (reserved) {
+        out->len = len;
+    } else {
+        telemetry_dropped++;
     }
-    pending_len = build_frame(&pending);
-    pending_state = PENDING_FULL;
 }
 
 }  // namespace internal
-
-uint8_t telemetry_waiting_bytes()
-{
-    return pending_state == PENDING_FULL ? (uint8_t)(pending_len + TSA_FRAME_OVERHEAD) : 0u;
-}
-
-bool send_pending_telemetry()
-{
-    uart::UnsolicitedSlot slot;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
-    {
-        if (pending_state != PENDING_FULL) {
-            return true;
-        }
-        if (!uart::reserve_unsolicited_locked(pending_len, 0, &slot)) {
-            return false;  // no room yet: it waits (the next telemetry tick queues it, or drops it)
-        }
-        pending_state = PENDING_SENDING;
-    }
-    uart::put_unsolicited(slot, TSA_MSG_ID_TELEMETRY, (const uint8_t *)&pending, pending_len);
-    pending_state = PENDING_EMPTY;
-    return true;
-}
-
 }  // namespace control
