@@ -31,7 +31,7 @@ PARTS: list[tuple[str, tuple[str, ...]]] = [
     ("encoder ISR (nested)", ("__vector_9",)),
     ("UART ISRs (nested)", ("__vector_25", "__vector_26")),
     ("TWI ISR (nested)", ("__vector_39",)),
-    ("telemetry frame (every 10th tick)", ("build_telemetry", "control::internal::send_telemetry", "tsa_crc32",
+    ("telemetry frame (every 10th tick)", ("build_telemetry", "control::internal::build_telemetry_frame", "tsa_crc32",
                                            "uart::*")),
     ("control law (control_channel, P term, outputs)", ("control_channel", "q16_mul_round", "output", "motor::*",
                                                          "adaptive::tick", "models::tick_target")),

@@ -6,13 +6,11 @@
 #ifndef TSA_FW_CONTROL_INTERNAL_H
 #define TSA_FW_CONTROL_INTERNAL_H
 
-#include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 
 #include "config.h"
 #include "control.h"
-#include "uart.h"
 
 namespace control {
 namespace internal {
@@ -156,27 +154,9 @@ inline void note_effect_locked()
 
 // ---- the telemetry frame (telemetry.cpp) ----
 
-// A telemetry frame and, with telemetry_current, its current tail right after it (messages.h),
-// with its reserved TX ring bytes; len 0: no frame (none due, or no room on the line).
-struct TelemetryOut {
-    struct Frame {
-        tsa_msg_telemetry_t base;
-        tsa_msg_telemetry_current_t current;
-    } frame;
-    uart::UnsolicitedSlot slot;
-    uint8_t len;
-};
-static_assert(offsetof(TelemetryOut::Frame, current) == sizeof(tsa_msg_telemetry_t), "the tail follows the frame");
-// Tick: build this tick's telemetry frame into `out` and reserve its bytes in the TX ring (no
-// room: len stays 0, counted in telemetry_dropped). The reservation keeps frames in tick order.
-void build_telemetry_frame(TelemetryOut *out);
-// After the tick's timing: the reserved frame's CRC and bytes, and it is queued.
-inline void queue_telemetry(const TelemetryOut &out)
-{
-    if (out.len != 0) {
-        uart::put_unsolicited(out.slot, TSA_MSG_ID_TELEMETRY, (const uint8_t *)&out.frame, out.len);
-    }
-}
+// Tick interrupt, after the tick's work: build this tick's telemetry frame and queue it in the TX
+// ring (counted in telemetry_dropped when the line has no room).
+void send_telemetry();
 // The active global block (sensor transfer functions); called with interrupts off.
 void telemetry_params_locked(const tsa_params_global_t *g);
 extern uint32_t telemetry_dropped;

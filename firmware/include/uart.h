@@ -29,14 +29,6 @@ void release_reply_room();
 // queued only if `keep_free` bytes (plus any room held for a reply) stay free after it. Safe from the tick ISR: writers reserve
 // their bytes atomically and the UART sends them once every writer has committed.
 bool write_unsolicited(uint8_t type, const uint8_t *payload, uint8_t len, uint16_t keep_free);
-// write_unsolicited in two steps, for a writer that must know its bytes are reserved before it
-// lets go (telemetry.cpp): with interrupts off, reserve the frame's bytes and its SEQ (false: no
-// room, as write_unsolicited); then, interrupts on, the CRC and the bytes, and the frame is queued.
-struct UnsolicitedSlot {
-    uint8_t head, seq;
-};
-bool reserve_unsolicited_locked(uint8_t len, uint16_t keep_free, UnsolicitedSlot *slot);
-void put_unsolicited(const UnsolicitedSlot &slot, uint8_t type, const uint8_t *payload, uint8_t len);
 uint16_t tx_free();
 bool tx_empty();  // every queued byte has been handed to the UART (UDR0 / shift register)
 uint32_t overruns();        // bytes lost: RX ring full or hardware data overrun

@@ -353,8 +353,24 @@ int32_t to_counts(uint8_t c, float turns)
     return lrintf(turns * g.cpr);
 }
 
-// One control period: encoders, sensors, models, channels, lease, telemetry, timing.
-inline void run_tick(bool catching_up, TelemetryOut *telemetry)
+// Cycles of tick-interrupt work done while the main loop sleeps: idle() takes them out of its
+// sleep time (note_sleep).
+inline void count_in_sleep(uint16_t cycles)
+{
+    if (main_sleeping) {
+        t_tick_in_sleep = 1;
+        t_sleep_tick_cycles = (uint16_t)(t_sleep_tick_cycles + cycles);
+    }
+}
+
+inline uint16_t counts_to_cycles(uint16_t counts)
+{
+    return count_shift == 3u ? (uint16_t)(counts << 3) : (uint16_t)(counts << 6);  // constant shifts
+}
+
+// One control period: encoders, sensors, models, channels, lease, timing. True: this tick's
+// telemetry frame is due (send_telemetry, right after).
+inline bool run_tick(bool catching_up)
 {
     int16_t raw[TSA_NUM_CHANNELS];
     encoder::snapshot(raw);
@@ -424,12 +440,13 @@ inline void run_tick(bool catching_up, TelemetryOut *telemetry)
         }
     }
 
+    bool telemetry_due = false;
     if (telemetry_decimation != 0 && --telemetry_countdown == 0) {
         telemetry_countdown = telemetry_decimation;
         // A tick run late, right after the one before (the CPU fell behind: a burst of
         // interrupts), sends no frame: the ticks catch up instead of losing periods.
         if (loop_gap < loop_starved_ticks && !catching_up) {
-            build_telemetry_frame(telemetry);
+            telemetry_due = true;
         } else {
             telemetry_dropped++;  // the main loop (and the watchdog) first
         }
@@ -437,7 +454,7 @@ inline void run_tick(bool catching_up, TelemetryOut *telemetry)
 
     // TCNT1 restarted at the compare match: it counts the time since the tick was due.
     uint16_t counts = TCNT1;
-    uint16_t cycles = count_shift == 3u ? (uint16_t)(counts << 3) : (uint16_t)(counts << 6);  // constant shifts
+    uint16_t cycles = counts_to_cycles(counts);
     t_cycles_sum += cycles;
     t_count++;
     if (cycles > t_cycles_max) {
@@ -451,10 +468,8 @@ inline void run_tick(bool catching_up, TelemetryOut *telemetry)
         }
     }
     wake_main();
-    if (main_sleeping) {
-        t_tick_in_sleep = 1;
-        t_sleep_tick_cycles = (uint16_t)(t_sleep_tick_cycles + cycles);
-    }
+    count_in_sleep(cycles);
+    return telemetry_due;
 }
 
 }  // namespace
@@ -464,6 +479,12 @@ inline void run_tick(bool catching_up, TelemetryOut *telemetry)
 // while a tick still runs (a burst of received bytes stretched it) is not skipped: that tick
 // runs as soon as the current one ends, so every period plays its row. Only a second match in
 // the same tick is lost (counted: DIAG.tick_overruns).
+//
+// The telemetry frame is built and queued after the tick's timing (its CRC and copy take ~3,000
+// cycles, the tick's control work ~3,500 at 1 kHz): the tick's figure is the control work's, and
+// the frame's work never delays it. The state the frame reads stays the tick's (the next tick
+// waits for in_tick); a compare match during the frame runs that tick right after it, and its
+// timing counts from its compare match, so any delay the frame causes shows in that tick's figure.
 ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
 {
     if (in_tick) {
@@ -477,12 +498,13 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
     bool catching_up = false;
     do {
         tick_late = 0;
-        TelemetryOut telemetry;
-        telemetry.len = 0;
-        run_tick(catching_up, &telemetry);
-        // The frame's CRC and bytes after the tick's timing: a compare match meanwhile runs the
-        // next tick right after (its timing counts from its compare match, so the wait shows).
-        queue_telemetry(telemetry);
+        if (run_tick(catching_up)) {
+            uint16_t start = TCNT1;
+            send_telemetry();
+            uint16_t end = TCNT1;  // the counter restarts at a compare match
+            uint16_t counts = end >= start ? (uint16_t)(end - start) : (uint16_t)(end + period_counts - start);
+            count_in_sleep(counts_to_cycles(counts));
+        }
         catching_up = true;
     } while (tick_late);
     in_tick = 0;

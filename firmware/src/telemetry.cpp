@@ -1,13 +1,10 @@
-// The telemetry frame of each decimation period. The tick builds it in the wire layout (counts,
-// effort in mV by an integer multiply) and reserves its bytes in the TX ring; the tick interrupt
-// then writes them (CRC-32 and copy, ~3,200 cycles) after the tick's work and timing, where a
-// compare match runs the next tick right after it (control.cpp). The tick queues the frame
-// itself, so a main loop busy with stream commands for a few ticks does not make it skip frames,
-// and no frame is kept in RAM.
+// The telemetry frame of each decimation period, built in the wire layout (counts, effort in mV by
+// an integer multiply) and queued in the TX ring (uart::write_unsolicited) by the tick interrupt
+// right after the tick's work and timing (control.cpp), so a main loop busy with stream commands
+// for a few ticks does not make it skip frames, and no frame is kept in RAM.
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
-#include <util/atomic.h>
 
 #include "control_internal.h"
 #include "current.h"
@@ -42,7 +39,6 @@ const tsa_params_global_t *global_params;  // the active global block (sensor tr
 uint16_t ms_per_tick_q8;                   // tick period in ms x 256 (the IMU report's age)
 
 int16_t centi(float v);
-
 
 // The telemetry frame of this tick, in the wire layout (the tick's own integers; effort in mV by
 // an integer multiply; sensor fields converted only when their reading changed).
@@ -139,23 +135,25 @@ void telemetry_params_locked(const tsa_params_global_t *g)
     sensor_memo.valid = 0;  // new transfer functions
 }
 
-__attribute__((noinline)) void build_telemetry_frame(TelemetryOut *out)
+__attribute__((noinline)) void send_telemetry()
 {
-    build_telemetry(&out->frame.base);
-    uint8_t len = (uint8_t)sizeof(out->frame.base);
+    // The frame and, with telemetry_current, its current tail right after it (messages.h).
+    struct {
+        tsa_msg_telemetry_t base;
+        tsa_msg_telemetry_current_t current;
+    } frame;
+    static_assert(offsetof(decltype(frame), current) == sizeof(tsa_msg_telemetry_t), "the tail follows the frame");
+    build_telemetry(&frame.base);
+    uint8_t len = (uint8_t)sizeof(frame.base);
     if (global_params->telemetry_current) {
         for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-            out->frame.current.current_ma[c] = current::milliamps(c);
+            frame.current.current_ma[c] = current::milliamps(c);
         }
-        len = (uint8_t)sizeof(out->frame);
+        len = (uint8_t)sizeof(frame);
     }
     // Never the room held for a command's reply (uart::claim_reply_room): on a saturated line
     // replies still go out and telemetry frames are dropped (counted, DIAG.telemetry_dropped).
-    bool reserved;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { reserved = uart::reserve_unsolicited_locked(len, 0, &out->slot); }
-    if (reserved) {
-        out->len = len;
-    } else {
+    if (!uart::write_unsolicited(TSA_MSG_ID_TELEMETRY, (const uint8_t *)&frame, len, 0)) {
         telemetry_dropped++;
     }
 }

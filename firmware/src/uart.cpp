@@ -325,31 +325,26 @@ bool write_frame(uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
     return true;
 }
 
-bool reserve_unsolicited_locked(uint8_t len, uint16_t keep_free, UnsolicitedSlot *slot)
-{
-    if (len > TSA_FRAME_MAX_PAYLOAD ||
-        !reserve_locked((uint8_t)(len + TSA_FRAME_OVERHEAD), (uint16_t)(keep_free + reply_claim), &slot->head)) {
-        return false;
-    }
-    slot->seq = unsolicited_seq++;  // BOOT (main loop) and telemetry share the counter
-    return true;
-}
-
-void put_unsolicited(const UnsolicitedSlot &slot, uint8_t type, const uint8_t *payload, uint8_t len)
-{
-    put_frame(slot.head, slot.seq, type, payload, len, frame_crc(slot.seq, type, payload, len));
-    commit();
-}
-
 bool write_unsolicited(uint8_t type, const uint8_t *payload, uint8_t len, uint16_t keep_free)
 {
-    UnsolicitedSlot slot;
-    bool ok;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { ok = reserve_unsolicited_locked(len, keep_free, &slot); }
-    if (ok) {
-        put_unsolicited(slot, type, payload, len);
+    if (len > TSA_FRAME_MAX_PAYLOAD) {
+        return false;
     }
-    return ok;
+    uint8_t head, seq = 0;
+    bool ok;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        ok = reserve_locked((uint8_t)(len + TSA_FRAME_OVERHEAD), (uint16_t)(keep_free + reply_claim), &head);
+        if (ok) {
+            seq = unsolicited_seq++;  // BOOT (main loop) and telemetry (tick) share the counter
+        }
+    }
+    if (!ok) {
+        return false;
+    }
+    put_frame(head, seq, type, payload, len, frame_crc(seq, type, payload, len));
+    commit();
+    return true;
 }
 
 uint32_t overruns()
