@@ -40,8 +40,7 @@ CATEGORIES: list[tuple[str, tuple[str, ...]]] = [
     ("TWI ISR", ("__vector_39",)),
     ("CRC", ("tsa_crc32", "tsa_crc16")),
     ("TX ring copy (uart::write*, put_frame)", (
-        "uart::write_frame", "uart::write_unsolicited", "uart::put_unsolicited", "uart::reserve_unsolicited_locked",
-        "uart::put_frame", "copy_in", "frame_crc",
+        "uart::write_frame", "uart::write_unsolicited", "uart::put_frame", "copy_in", "reserve_locked", "frame_crc",
         "uart::commit", "uart::tx_free", "uart::tx_empty")),
     ("stream parse (frame decoder)", ("tsa_frame_decoder_*",)),
     ("stream command (cmd_stream, to_turns, stream_push)", (
@@ -58,7 +57,7 @@ CATEGORIES: list[tuple[str, tuple[str, ...]]] = [
     ("idle() (sleep bookkeeping)", (
         "idle", "control::note_sleep", "control::now_cycles", "control::tick_ran_while_sleeping",
         "control::set_sleeping")),
-    ("tick: telemetry frame (build_telemetry)", ("build_telemetry", "control::internal::build_telemetry_frame")),
+    ("tick: telemetry frame (build_telemetry)", ("build_telemetry", "control::internal::send_telemetry")),
     ("tick ISR (control, sensors, models)", ("__vector_17",)),
     ("main loop other", ("main",)),
 ]

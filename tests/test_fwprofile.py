@@ -18,7 +18,7 @@ def test_every_category_function_is_in_the_profiling_elf(prof_elf: Path) -> None
 def test_a_category_naming_a_function_the_elf_lacks_is_an_error(prof_elf: Path,
                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     # uart::read is in firmware/src/uart.cpp but nothing calls it: the linker drops it.
-    gone = [("telemetry send", ("control::internal::build_telemetry_frame", "send_unsolicited")),
+    gone = [("telemetry send", ("control::internal::send_telemetry", "send_unsolicited")),
             ("rx", ("uart::read", "uart::rx_peek"))]
     monkeypatch.setattr(fwprofile, "CATEGORIES", fwprofile.CATEGORIES + gone)
     assert fwprofile.missing_functions(prof_elf) == {"telemetry send": ["send_unsolicited"], "rx": ["uart::read"]}
