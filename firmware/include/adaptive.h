@@ -42,8 +42,6 @@ uint8_t start_check(uint8_t c, float x_m);
 uint8_t last_check();  // start_check's last answer
 // The desired length (interrupts off): a held value (SET_SETPOINT) or a streamed row.
 void set_desired_locked(uint8_t c, float x_m, bool streamed);
-// A turns setpoint, zero, a stop: the channel leaves the adaptive controller (a latched stop stays).
-void forget_locked(uint8_t c);
 // CLEAR_FAULTS on channel c with nothing kept: a latched stop is cleared; true if there was one.
 bool clear_locked(uint8_t c);
 
@@ -59,8 +57,17 @@ inline uint8_t tick(uint8_t c, int32_t position, int16_t last_duty, int16_t *dut
 {
     return c == bound_channel ? tick_bound(position, last_duty, duty, target_counts) : (uint8_t)TICK_IDLE;
 }
+void forget_bound_locked();
+// A turns setpoint, zero, a stop: the channel leaves the adaptive controller (a latched stop stays).
+inline void forget_locked(uint8_t c)
+{
+    if (c == bound_channel) {
+        forget_bound_locked();
+    }
+}
 #else
 inline uint8_t tick(uint8_t, int32_t, int16_t, int16_t *, int32_t *) { return TICK_IDLE; }
+inline void forget_locked(uint8_t) {}
 #endif
 
 void report(tsa_msg_adaptive_t *out);  // main loop; resets the cycle counters

@@ -48,9 +48,6 @@ bool accepts(uint8_t c, uint8_t space);
 // Called by the control module inside its atomic section: the new desired value (finite),
 // `hold_counts` is the channel's current hold target (kept until the model gives one).
 void set_desired_locked(uint8_t c, float value, int32_t hold_counts);
-// Forget the desired value (the channel holds its counts setpoint): clear faults, zero, stop,
-// a streamed turns row.
-void forget_locked(uint8_t c);
 
 // Streamed rows in a model space (main loop, on arrival): TSA_OK when `value` may be appended for
 // channel c in `space`: TSA_ERR_NAN (not finite), TSA_ERR_STATE (no model bound to c for that
@@ -79,8 +76,18 @@ inline bool tick_target(uint8_t c, float cpr, int32_t *target, uint16_t *faults)
 {
     return (c == bound_channel[0] || c == bound_channel[1]) && tick_target_bound(c, cpr, target, faults);
 }
+void forget_bound_locked(uint8_t c);
+// Forget the desired value (the channel holds its counts setpoint): clear faults, zero, stop,
+// a streamed turns row (each row in the tick: a call only for a bound channel).
+inline void forget_locked(uint8_t c)
+{
+    if (c == bound_channel[0] || c == bound_channel[1]) {
+        forget_bound_locked(c);
+    }
+}
 #else
 inline bool tick_target(uint8_t, float, int32_t *, uint16_t *) { return false; }
+inline void forget_locked(uint8_t) {}
 #endif
 uint8_t hyst_channel();  // TSA_NO_FIELD when no Preisach model is active
 

@@ -421,9 +421,9 @@ void set_desired_locked(uint8_t c, float x_m, bool streamed)
     }
 }
 
-void forget_locked(uint8_t c)
+void forget_bound_locked()
 {
-    if (bound_channel == c && ch.state == TSA_ADAPTIVE_RUNNING) {
+    if (ch.state == TSA_ADAPTIVE_RUNNING) {
         ch.state = TSA_ADAPTIVE_IDLE;
         ch.starting = 0;
     }
@@ -575,7 +575,6 @@ void set_channel(uint8_t, const tsa_params_channel_t &, const tsa_params_global_
 uint8_t start_check(uint8_t, float) { return TSA_ADAPTIVE_CHECK_CONFIG; }
 uint8_t last_check() { return TSA_ADAPTIVE_CHECK_CONFIG; }
 void set_desired_locked(uint8_t, float, bool) {}
-void forget_locked(uint8_t) {}
 bool clear_locked(uint8_t) { return false; }
 void report(tsa_msg_adaptive_t *out)
 {

@@ -355,7 +355,7 @@ void stream_desired_locked(uint8_t c, uint8_t sp, float value, int32_t hold_coun
     }
 }
 
-void forget_locked(uint8_t c)
+void forget_bound_locked(uint8_t c)
 {
     if (hyst.channel == c) {
         hyst.has_desired = 0;
@@ -560,7 +560,6 @@ void return_tcs_memory() {}
 void set_space(uint8_t, uint8_t) {}
 bool accepts(uint8_t, uint8_t) { return false; }
 void set_desired_locked(uint8_t, float, int32_t) {}
-void forget_locked(uint8_t) {}
 tsa_status_t stream_check(uint8_t, uint8_t, float) { return TSA_ERR_STATE; }
 void stream_desired_locked(uint8_t, uint8_t, float, int32_t, uint16_t *faults) { *faults |= TSA_FAULT_MODEL; }
 void tick_feed(bool, bool, int32_t, float) {}
