@@ -80,6 +80,104 @@ def test_bend_stream_rows_play_the_host_inverse() -> None:
     np.testing.assert_allclose(got, want, atol=COUNT_TURNS / 2 + 1e-4)
 
 
+def stream_bend(link: FwLink, pairs: list[tuple[float, float]], first_row: int, mask: int = 0x7,
+                rows: int | None = None) -> dict:
+    """One STREAM_BEND frame of (beta_d, alpha_d) rows (``rows``: the count it claims, default theirs)."""
+    return link.call("stream_bend", rows=len(pairs) if rows is None else rows, mask=mask,
+                     first_row=first_row & 0xFFFF, row=[list(pair) for pair in pairs])
+
+
+def wrapped(alpha: np.ndarray) -> np.ndarray:
+    """alpha_d in the inverse's domain [-pi/6, 11 pi/6)."""
+    return (np.asarray(alpha) + math.pi / 6) % (2 * math.pi) - math.pi / 6
+
+
+def played_rows(tel: list[dict]) -> np.ndarray:
+    """The distinct setpoints of channels 1-3 the telemetry shows, in order, the zero hold left out."""
+    played: list[list[float]] = []
+    for t in tel:
+        sp = t["setpoint_turns"][:3]
+        if not played or sp != played[-1]:
+            played.append(sp)
+    return np.array([r for r in played if any(v != 0.0 for v in r)])
+
+
+def test_stream_bend_rows_play_the_host_inverse_in_row_order_clamped_and_wrapped() -> None:
+    """STREAM_BEND frames (10 rows, then 3): every row plays, in order, the host inverse of its
+    (min(beta_d, pi/3), alpha_d mod 2 pi); SP_CLAMPED only once a row's beta_d was beyond pi/3."""
+    require_sim()
+    first = [(0.05 + 0.08 * k, -0.5 + 0.7 * k) for k in range(10)]  # alpha_d through 5.8 rad
+    second = [(0.5, 0.4 + 2 * math.pi), (0.7, -3.0), (1.4, 2.0)]  # wrapped twice, then a clamped bend
+    with SimulatedBoard(elf=FW_ELF, channel_plants=ARM_PLANTS) as board:
+        link = bend_link(board, tick_us=8000)  # telemetry every tick: each row is seen
+        row0 = int(link.status()["stream_next_row"])
+        link.telemetry.clear()
+        ack1 = stream_bend(link, first, row0)
+        link.wait_sim(0.1)
+        after_first = link.status()
+        ack2 = stream_bend(link, second, row0 + 10)
+        link.wait_sim(0.06)
+        after_second = link.status()
+        tel = list(link.telemetry)
+        link.close()
+    assert ack1["next_row"] == (row0 + 10) & 0xFFFF and ack2["next_row"] == (row0 + 13) & 0xFFFF
+    rows = np.array(first + second)
+    want = models.three_tsa_inverse(np.minimum(rows[:, 0], math.pi / 3), wrapped(rows[:, 1]))
+    got = played_rows(tel)
+    assert got.shape == (13, 3), got
+    np.testing.assert_allclose(got, want, atol=COUNT_TURNS / 2 + 1e-4)
+    assert not any(f & SP_CLAMPED for f in after_first["faults"][:3])
+    assert all(f & SP_CLAMPED for f in after_second["faults"][:3])
+    assert after_second["stream_next_row"] == (row0 + 13) & 0xFFFF
+
+
+def test_stream_bend_refuses_a_bad_frame_whole() -> None:
+    """A NaN or infinite value anywhere, a mask other than the arm's three channels in the bending
+    space, a row count beyond 1..10, a gap in the row index: NAKed, nothing appended; a frame
+    appended already is acknowledged again; rows beyond the free slots: TSA_ERR_SIZE."""
+    require_sim()
+    good = [(0.3 + 0.01 * k, 1.0 + 0.01 * k) for k in range(10)]
+    refusals: dict[str, Nak] = {}
+    with SimulatedBoard(elf=FW_ELF, channel_plants=ARM_PLANTS) as board:
+        link = bend_link(board, tick_us=40000)  # rows play slowly: the ring fills
+        link.set_params("global", {"telemetry_decimation": 0})
+        row0 = int(link.status()["stream_next_row"])
+        cases = {"nan": (good[:6] + [(math.nan, 1.0)] + good[7:], row0, 0x7, 10),
+                 "inf": (good[:9] + [(0.3, math.inf)], row0, 0x7, 10),
+                 "split": (good, row0, 0x3, 10), "fourth": (good, row0, 0xF, 10), "gap": (good, row0 + 10, 0x7, 10),
+                 "none": (good, row0, 0x0, 10), "eleven": (good, row0, 0x7, 11), "empty": (good, row0, 0x7, 0)}
+        for name, (pairs, first_row, mask, rows) in cases.items():
+            with pytest.raises(Nak) as refused:
+                stream_bend(link, pairs, first_row, mask, rows)
+            refusals[name] = refused.value
+        untouched = link.status()
+        ack = stream_bend(link, good, row0)
+        again = stream_bend(link, good, row0)  # its reply lost, sent again: not appended twice
+        first = row0 + 10
+        with pytest.raises(Nak) as full:
+            while True:
+                stream_bend(link, good, first)
+                first += 10
+                assert first <= row0 + 400, "the ring never filled"
+        st_full = link.status()
+        for ch in (0, 1, 2):
+            link.set_params("channel", {"setpoint_space": p.SETPOINT_SPACES["turns"]}, channel=ch)
+        with pytest.raises(Nak) as turns_space:
+            stream_bend(link, good, first)
+        link.close()
+    got = {name: (nak.error, nak.field_index) for name, nak in refusals.items()}
+    assert got == {"nan": ("TSA_ERR_NAN", 0), "inf": ("TSA_ERR_NAN", 0), "split": ("TSA_ERR_STATE", 2),
+                   "fourth": ("TSA_ERR_STATE", 3), "gap": ("TSA_ERR_SEQUENCE", p.NO_FIELD),
+                   "none": ("TSA_ERR_STATE", 0), "eleven": ("TSA_ERR_SIZE", p.NO_FIELD),
+                   "empty": ("TSA_ERR_SIZE", p.NO_FIELD)}
+    assert refusals["gap"].fields["next_row"] == row0
+    assert untouched["stream_next_row"] == row0 and untouched["stream_rows"] == 0
+    assert ack["next_row"] == again["next_row"] == (row0 + 10) & 0xFFFF
+    assert full.value.error == "TSA_ERR_SIZE" and full.value.fields["next_row"] == first & 0xFFFF
+    assert full.value.fields["free_slots"] < 10 and st_full["stream_next_row"] == first & 0xFFFF
+    assert (turns_space.value.error, turns_space.value.field_index) == ("TSA_ERR_STATE", 0)
+
+
 def test_board_api_bends_the_arm() -> None:
     """Board.set_bend_space / Board.bend (host/tsactl/device/board.py) over the reliable link."""
     require_sim()

@@ -148,9 +148,24 @@ def test_stream_setpoints_layout() -> None:
     assert payload == ref
 
 
+def test_stream_bend_layout() -> None:
+    """STREAM_BEND (docs/protocol.md): u8 rows, u8 mask, u16 first_row, then 10 rows of f32 beta_d,
+    f32 alpha_d; rows given as pairs or as dicts pack alike."""
+    most = int(p.lib.TSA_STREAM_BEND_MAX_ROWS)
+    pairs = [[0.01 * r, -0.5 * r] for r in range(3)]
+    payload = p.pack("stream_bend", rows=3, mask=0x7, first_row=0xABCD, row=pairs)
+    flat = [v for pair in pairs for v in pair] + [0.0] * (2 * (most - 3))
+    ref = struct.pack("<BBH", 3, 7, 0xABCD) + struct.pack(f"<{2 * most}f", *flat)
+    assert most == 10 and payload == ref and len(ref) <= p.MAX_PAYLOAD
+    as_dicts = [{"beta_rad": b, "alpha_rad": a} for b, a in pairs]
+    assert p.pack("stream_bend", rows=3, mask=0x7, first_row=0xABCD, row=as_dicts) == ref
+
+
 def _random_value(ctype, rng: random.Random):
     if ctype.kind == "array":
         return [_random_value(ctype.item, rng) for _ in range(ctype.length)]
+    if ctype.kind == "struct":  # a row of a payload's array (STREAM_BEND's rows)
+        return {f: _random_value(t.type, rng) for f, t in ctype.fields}
     if ctype.kind == "primitive":
         if ctype.cname == "float":
             return struct.unpack("<f", struct.pack("<f", rng.uniform(-1e4, 1e4)))[0]

@@ -56,3 +56,28 @@ def test_other_spaces_go_as_setpoints_five_a_frame_two_slots_a_row() -> None:
     assert p.MSG_NAMES[msg] == "stream_setpoints" and f.rows == 2
     assert np.allclose([list(f.value[i]) for i in range(2)], full[10:12], atol=1e-7)
     assert np.array_equal(np.diff(plan.cum_slots), np.full(12, 2))
+
+
+def test_the_arms_bending_rows_go_as_stream_bend_ten_a_frame_two_slots_a_row() -> None:
+    """The arm's three channels in the bending space: STREAM_BEND, beta_d and alpha_d (channel 1's
+    and 2's columns) of each row, 10 a frame; a row costs two slots (the device's inverse decides
+    narrow or wide)."""
+    n = 23
+    full = np.zeros((n, 4))
+    full[:, 0] = 0.5 + 0.01 * np.arange(n)
+    full[:, 1] = -0.2 + 0.3 * np.arange(n)
+    full[:, 2] = 9.0  # channel 3's column: not sent
+    plan = _stream_plan(full, CPR, turns_only=False, bend_only=True)
+    start, starts = 0, []
+    while start < n:
+        k = plan.frame_rows(start)
+        msg, payload = plan.frame(start, k, 0x7, (600 + start) & 0xFFFF)
+        f = _unpack(msg, payload)["msg"]
+        assert p.MSG_NAMES[msg] == "stream_bend" and f.rows == k and f.mask == 0x7 and f.first_row == 600 + start
+        got = np.array([[f.row[i].beta_rad, f.row[i].alpha_rad] for i in range(k)])
+        np.testing.assert_allclose(got, full[start : start + k, :2], rtol=1e-7)
+        assert all(f.row[i].beta_rad == 0.0 and f.row[i].alpha_rad == 0.0 for i in range(k, 10))
+        starts.append(start)
+        start += k
+    assert starts == [0, 10, 20]
+    assert np.array_equal(np.diff(plan.cum_slots), np.full(n, 2))

@@ -163,6 +163,119 @@ bool stream_rows_are_next(uint16_t first_row, uint8_t rows, uint8_t max_rows)
     return true;
 }
 
+// A frame's bending rows: row r's beta_d at beta[r * stride], its alpha_d right after it
+// (STREAM_SETPOINTS: channel 0's and 1's columns, stride TSA_NUM_CHANNELS; STREAM_BEND: stride 2).
+struct BendRows {
+    const float *beta;
+    uint8_t stride;
+};
+
+// The lowest channel whose bit is set in bits (not 0).
+uint8_t lowest_channel(uint8_t bits)
+{
+    uint8_t c = 0;
+    while (!(bits & (1u << c))) {
+        ++c;
+    }
+    return c;
+}
+
+const uint8_t STREAM_FRAME_MAX_ROWS =
+    TSA_STREAM_BEND_MAX_ROWS > TSA_STREAM_MAX_TICKS ? TSA_STREAM_BEND_MAX_ROWS : TSA_STREAM_MAX_TICKS;
+
+// The bending rows of a frame into turns rows (channels 0-2; channel 3's column from `value`, 0
+// without): the device's inverse, ~5,000 cycles a row. The first bad row's status; *clamped: a
+// beta_d was outside the safe range.
+tsa_status_t bend_rows_to_turns(uint8_t rows, const BendRows &bend, const float (*value)[TSA_NUM_CHANNELS],
+                                float turns[][TSA_NUM_CHANNELS], bool *clamped)
+{
+    const float *pair = bend.beta;
+    for (uint8_t r = 0; r < rows; ++r, pair += bend.stride) {
+        bool row_clamped = false;
+        tsa_status_t st = bend::to_turns(params_channel, pair[0], pair[1], turns[r], &row_clamped);
+        if (st != TSA_OK) {
+            return st;
+        }
+        turns[r][3] = value ? value[r][3] : 0.0f;
+        *clamped = *clamped || row_clamped;
+    }
+    return TSA_OK;
+}
+
+// Appends the rows of a stream frame whose first_row is the device's next row, or refuses them
+// all, and replies. Columns of mask in each channel's setpoint space in `value`, with the arm's
+// bending rows at `bend` when channels 0-2 are in the bending space; value nullptr: a frame of
+// bending rows only (STREAM_BEND), refused unless mask is the arm's channels in that space.
+// Model-space columns keep the desired value (checked against the model now, converted by it in
+// the tick); TSA-space columns are turned into turns by to_turns; turns columns are checked and
+// converted by stream_push itself. Any bad value: NAK naming the channel, nothing appended.
+void stream_frame(uint8_t mask, uint8_t rows, const float (*value)[TSA_NUM_CHANNELS], const BendRows &bend)
+{
+    uint8_t kinds = 0;
+    uint8_t slow_mask = 0;
+    uint8_t bend_mask = 0, bad = TSA_NO_FIELD;
+    bool clamped = false;
+    tsa_status_t bst = bend::mask_of(mask, params_channel, &bend_mask, &bad);
+    if (bst == TSA_OK && value == nullptr && (bend_mask == 0 || mask != bend_mask)) {
+        bst = TSA_ERR_STATE;  // the first channel outside the arm, or the arm's first (none in the space)
+        bad = bend_mask == 0 ? 0u : lowest_channel((uint8_t)(mask & ~bend_mask));
+    }
+    float bend_rows[STREAM_FRAME_MAX_ROWS][TSA_NUM_CHANNELS];  // the rows with the arm's columns in turns
+    const float(*values)[TSA_NUM_CHANNELS] = value;
+    if (bst == TSA_OK && bend_mask && bend_loop::latched()) {
+        nak(TSA_ERR_STATE, bend_loop::latched(), TSA_NAK_BLOCK_BEND_LOOP);  // the IMU loop lost its IMU
+        return;
+    }
+    if (bst == TSA_OK && bend_mask) {
+        bst = bend_rows_to_turns(rows, bend, value, bend_rows, &clamped);
+        bad = 0;
+        values = bend_rows;
+    }
+    if (bst != TSA_OK) {
+        nak((uint8_t)bst, bad);
+        return;
+    }
+    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
+        uint8_t space = params_channel[c].setpoint_space;
+        if ((mask & (1u << c)) && !(bend_mask & (1u << c))) {
+            if (space == TSA_SPACE_HYSTERETIC || space == TSA_SPACE_TCS_CONTRACTION) {
+                kinds |= (uint8_t)(control::STREAM_COLUMN_MODEL << (2u * c));
+            } else if (space == TSA_SPACE_ADAPTIVE) {
+                kinds |= (uint8_t)(control::STREAM_COLUMN_MODEL << (2u * c));
+                uint8_t check = adaptive::start_check(c, value[0][c]);
+                if (check != TSA_ADAPTIVE_CHECK_OK) {
+                    nak(TSA_ERR_STATE, check, TSA_NAK_BLOCK_ADAPTIVE);  // why it cannot start
+                    return;
+                }
+            } else if (space == TSA_SPACE_VOLTAGE) {
+                kinds |= (uint8_t)(control::STREAM_COLUMN_VOLTS << (2u * c));
+            }
+            if (space != TSA_SPACE_TURNS) {
+                slow_mask |= (uint8_t)(1u << c);
+            }
+        }
+    }
+    if (bend_mask) {
+        bend_loop::on_bend_command(true);
+    }
+    uint8_t bad_channel = TSA_NO_FIELD;
+    tsa_status_t st = control::stream_push(mask, rows, values, kinds, slow_mask, stream_value, &bad_channel);
+    if (st == TSA_ERR_STATE && bad_channel < TSA_NUM_CHANNELS &&
+        params_channel[bad_channel].setpoint_space == TSA_SPACE_ADAPTIVE) {
+        nak(TSA_ERR_STATE, adaptive::last_check(), TSA_NAK_BLOCK_ADAPTIVE);  // why a row was refused
+        return;
+    }
+    if (st != TSA_OK) {
+        nak((uint8_t)st, bad_channel);  // TSA_ERR_SIZE (more rows than free slots): no channel named
+        return;
+    }
+    if (clamped) {
+        bend::flag_clamped();
+    }
+    stream_next_row = (uint16_t)(stream_next_row + rows);
+    ack();
+}
+
 }  // namespace
 
 void load_params()
@@ -419,77 +532,9 @@ void cmd_set_setpoint(const Payload &in)
 void cmd_stream_setpoints(const Payload &in)
 {
     const tsa_msg_stream_setpoints_t &m = in.stream_setpoints;
-    if (!stream_rows_are_next(m.first_row, m.rows, TSA_STREAM_MAX_TICKS)) {
-        return;
+    if (stream_rows_are_next(m.first_row, m.rows, TSA_STREAM_MAX_TICKS)) {
+        stream_frame(m.mask, m.rows, m.value, BendRows{&m.value[0][0], TSA_NUM_CHANNELS});
     }
-    // Model-space columns keep the desired value (checked against the model now, converted by it
-    // in the tick); TSA-space columns are turned into turns by to_turns; turns columns are
-    // checked and converted by stream_push itself. Any bad value: NAK naming the channel,
-    // nothing appended.
-    uint8_t kinds = 0;
-    uint8_t slow_mask = 0;
-    uint8_t bend_mask = 0, bad = TSA_NO_FIELD;
-    bool clamped = false;
-    tsa_status_t bst = bend::mask_of(m.mask, params_channel, &bend_mask, &bad);
-    float bend_rows[TSA_STREAM_MAX_TICKS][TSA_NUM_CHANNELS];  // the rows with the arm's columns in turns
-    const float(*values)[TSA_NUM_CHANNELS] = m.value;
-    if (bst == TSA_OK && bend_mask && bend_loop::latched()) {
-        nak(TSA_ERR_STATE, bend_loop::latched(), TSA_NAK_BLOCK_BEND_LOOP);  // the IMU loop lost its IMU
-        return;
-    }
-    if (bst == TSA_OK && bend_mask) {
-        for (uint8_t r = 0; r < m.rows && bst == TSA_OK; ++r) {
-            bool row_clamped = false;
-            bst = bend::to_turns(params_channel, m.value[r][0], m.value[r][1], bend_rows[r], &row_clamped);
-            bend_rows[r][3] = m.value[r][3];  // the channel beside the arm, as sent
-            clamped = clamped || row_clamped;
-        }
-        bad = 0;
-        values = bend_rows;
-    }
-    if (bst != TSA_OK) {
-        nak((uint8_t)bst, bad);
-        return;
-    }
-    for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
-        uint8_t space = params_channel[c].setpoint_space;
-        if ((m.mask & (1u << c)) && !(bend_mask & (1u << c))) {
-            if (space == TSA_SPACE_HYSTERETIC || space == TSA_SPACE_TCS_CONTRACTION) {
-                kinds |= (uint8_t)(control::STREAM_COLUMN_MODEL << (2u * c));
-            } else if (space == TSA_SPACE_ADAPTIVE) {
-                kinds |= (uint8_t)(control::STREAM_COLUMN_MODEL << (2u * c));
-                uint8_t check = adaptive::start_check(c, m.value[0][c]);
-                if (check != TSA_ADAPTIVE_CHECK_OK) {
-                    nak(TSA_ERR_STATE, check, TSA_NAK_BLOCK_ADAPTIVE);  // why it cannot start
-                    return;
-                }
-            } else if (space == TSA_SPACE_VOLTAGE) {
-                kinds |= (uint8_t)(control::STREAM_COLUMN_VOLTS << (2u * c));
-            }
-            if (space != TSA_SPACE_TURNS) {
-                slow_mask |= (uint8_t)(1u << c);
-            }
-        }
-    }
-    if (bend_mask) {
-        bend_loop::on_bend_command(true);
-    }
-    uint8_t bad_channel = TSA_NO_FIELD;
-    tsa_status_t st = control::stream_push(m.mask, m.rows, values, kinds, slow_mask, stream_value, &bad_channel);
-    if (st == TSA_ERR_STATE && bad_channel < TSA_NUM_CHANNELS &&
-        params_channel[bad_channel].setpoint_space == TSA_SPACE_ADAPTIVE) {
-        nak(TSA_ERR_STATE, adaptive::last_check(), TSA_NAK_BLOCK_ADAPTIVE);  // why a row was refused
-        return;
-    }
-    if (st != TSA_OK) {
-        nak((uint8_t)st, bad_channel);  // TSA_ERR_SIZE (more rows than free slots): no channel named
-        return;
-    }
-    if (clamped) {
-        bend::flag_clamped();
-    }
-    stream_next_row = (uint16_t)(stream_next_row + m.rows);
-    ack();
 }
 
 void cmd_clear_faults(const Payload &in)
@@ -641,6 +686,14 @@ void cmd_flush_setpoints(const Payload &)
     bend_loop::reset();
     control::flush_setpoints();
     ack();
+}
+
+void cmd_stream_bend(const Payload &in)
+{
+    const tsa_msg_stream_bend_t &m = in.stream_bend;
+    if (stream_rows_are_next(m.first_row, m.rows, TSA_STREAM_BEND_MAX_ROWS)) {
+        stream_frame(m.mask, m.rows, nullptr, BendRows{&m.row[0].beta_rad, 2});
+    }
 }
 
 }  // namespace commands

@@ -21,6 +21,9 @@ TSA_CHECK_SIZE(tsa_msg_set_setpoint_t, 20);
 TSA_CHECK_SIZE(tsa_msg_stream_setpoints_t, 4 + 4 * TSA_STREAM_MAX_TICKS * TSA_NUM_CHANNELS);
 TSA_CHECK_SIZE(tsa_msg_stream_counts_t, 4 + 16 + 8 * (TSA_STREAM_COUNTS_MAX_ROWS - 1));
 TSA_CHECK_FITS(tsa_msg_stream_counts_t);
+TSA_CHECK_SIZE(tsa_msg_stream_bend_t, 4 + 8 * TSA_STREAM_BEND_MAX_ROWS);
+TSA_CHECK_FITS(tsa_msg_stream_bend_t);
+_Static_assert(sizeof(((tsa_msg_stream_bend_t *)0)->row) == 8 * TSA_STREAM_BEND_MAX_ROWS, "stream bend rows");
 _Static_assert(sizeof(((tsa_msg_stream_counts_t *)0)->change) ==
                    2 * TSA_NUM_CHANNELS * (TSA_STREAM_COUNTS_MAX_ROWS - 1), "stream counts rows");
 TSA_CHECK_SIZE(tsa_msg_clear_faults_t, 2);

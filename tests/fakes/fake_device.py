@@ -253,9 +253,10 @@ class FakeDevice:
                 self.ring.clear()  # the firmware empties its ring; the channels hold
                 self.streaming = False
                 self._ack(f.seq, f.type)
-            elif name in ("stream_setpoints", "stream_counts"):
+            elif name in ("stream_setpoints", "stream_counts", "stream_bend"):
                 rows = fields["rows"]
-                most = p.STREAM_MAX_TICKS if name == "stream_setpoints" else int(p.lib.TSA_STREAM_COUNTS_MAX_ROWS)
+                most = {"stream_setpoints": p.STREAM_MAX_TICKS, "stream_counts": int(p.lib.TSA_STREAM_COUNTS_MAX_ROWS),
+                        "stream_bend": int(p.lib.TSA_STREAM_BEND_MAX_ROWS)}[name]
                 if not 1 <= rows <= most or rows > CAPACITY - len(self.ring):
                     self._nak(f.seq, f.type, p.lib.TSA_ERR_SIZE)
                     return
@@ -266,8 +267,13 @@ class FakeDevice:
                     else:
                         self._nak(f.seq, f.type, p.lib.TSA_ERR_SEQUENCE)
                     return
+                if name == "stream_bend" and fields["mask"] != 0x7:  # the firmware: the arm's channels only
+                    self._nak(f.seq, f.type, p.lib.TSA_ERR_STATE)
+                    return
                 if name == "stream_setpoints":
                     self.ring.extend(list(r) for r in fields["value"][:rows])
+                elif name == "stream_bend":  # the rows as a bending STREAM_SETPOINTS holds them
+                    self.ring.extend([r["beta_rad"], r["alpha_rad"], 0.0, 0.0] for r in fields["row"][:rows])
                 else:  # counts: the first row, then changes; turns by each channel's counts_per_rev
                     cpr = [float(ch["counts_per_rev"]) for ch in self.params_channel]
                     counts = list(fields["first"])

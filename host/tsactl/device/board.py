@@ -640,8 +640,9 @@ class Board:
         for j, ch in enumerate(traj.channels):
             full[:, channel_index(ch)] = rows[:, j]
         capacity = int(self.hello["stream_capacity"])  # 8-byte slots
-        plan = _stream_plan(full, self.tlm.counts_per_rev,
-                            all(self._space(ch) == "motor_rev" for ch in traj.channels))
+        spaces = {self._space(ch) for ch in traj.channels}
+        plan = _stream_plan(full, self.tlm.counts_per_rev, spaces == {"motor_rev"},
+                            bend_only=sorted(traj.channels) == list(ARM_CHANNELS) and spaces == {"bend_rad"})
         max_rows, cum_slots = plan.max_rows, plan.cum_slots
         self.stream_first_tick = None  # device tick of the first push, once acknowledged
         st0 = self.status()  # also a fresh free-slot report
@@ -843,17 +844,21 @@ class _StreamPlan:
     """How Board.stream cuts rows into frames, and the ring slots each row takes.
 
     Turns-space channels only: STREAM_COUNTS (10 rows a frame, encoder counts: the first row,
-    then int16 changes; a change beyond int16 starts a new frame). Else STREAM_SETPOINTS (5 rows,
-    floats in each channel's space). ``cum_slots[i]``: slots of rows [0, i), counting a row as
-    one only when the device surely stores it narrow (tsa/messages.h, TSA_STREAM_NARROW_MAX_DELTA:
-    counts, and a change from the row before within int16; clamping to the soft limits only
-    shrinks changes) and as two otherwise, the first row included (its base is not known)."""
+    then int16 changes; a change beyond int16 starts a new frame). The arm's three channels in the
+    bending space: STREAM_BEND (10 rows a frame, beta_d and alpha_d: channel 1's and 2's columns).
+    Else STREAM_SETPOINTS (5 rows, floats in each channel's space). ``cum_slots[i]``: slots of rows
+    [0, i), counting a row as one only when the device surely stores it narrow (tsa/messages.h,
+    TSA_STREAM_NARROW_MAX_DELTA: counts, and a change from the row before within int16; clamping
+    to the soft limits only shrinks changes) and as two otherwise, the first row included (its
+    base is not known). A bending row is two: the device stores the turns of its own inverse,
+    narrow or wide by counts the host does not compute."""
 
     values: np.ndarray             # (n, 4): turns (or the channels' spaces)
     counts: np.ndarray | None      # (n, 4) int64 for STREAM_COUNTS
     follows: np.ndarray            # (n,) bool: row i may follow row i - 1 in a STREAM_COUNTS frame
     cum_slots: np.ndarray
     max_rows: int
+    bend: bool = False             # STREAM_BEND: (beta_d, alpha_d) in columns 0 and 1
 
     def frame_rows(self, start: int) -> int:
         """Rows of a full frame from row ``start``."""
@@ -866,6 +871,11 @@ class _StreamPlan:
 
     def frame(self, start: int, k: int, mask: int, first_row: int) -> tuple[int, bytes]:
         """(message id, payload) of the frame of rows [start, start + k)."""
+        if self.bend:
+            pairs = np.zeros((self.max_rows, 2))
+            pairs[:k] = self.values[start : start + k, :2]
+            return p.msg_id("stream_bend"), p.pack("stream_bend", rows=k, mask=mask, first_row=first_row,
+                                                   row=pairs.tolist())
         if self.counts is None:
             chunk = np.zeros((self.max_rows, p.NUM_CHANNELS))
             chunk[:k] = self.values[start : start + k]
@@ -877,7 +887,9 @@ class _StreamPlan:
                                                  first=self.counts[start].tolist(), change=change.tolist())
 
 
-def _stream_plan(full: np.ndarray, counts_per_rev: Any, turns_only: bool) -> _StreamPlan:
+def _stream_plan(full: np.ndarray, counts_per_rev: Any, turns_only: bool, bend_only: bool = False) -> _StreamPlan:
+    """The plan of rows ``full`` (n, 4): ``turns_only`` every channel streamed is in the turns
+    space, ``bend_only`` the channels streamed are the arm's three in the bending space."""
     n = full.shape[0]
     limit = int(lib.TSA_STREAM_NARROW_MAX_DELTA)
     if turns_only:
@@ -886,9 +898,10 @@ def _stream_plan(full: np.ndarray, counts_per_rev: Any, turns_only: bool) -> _St
         follows = np.concatenate([[False], step <= limit])
         max_rows = int(lib.TSA_STREAM_COUNTS_MAX_ROWS)
     else:
-        counts, follows, max_rows = None, np.zeros(n, bool), p.STREAM_MAX_TICKS
+        most = lib.TSA_STREAM_BEND_MAX_ROWS if bend_only else p.STREAM_MAX_TICKS
+        counts, follows, max_rows = None, np.zeros(n, bool), int(most)
     cum_slots = np.concatenate([[0], np.cumsum(np.where(follows, 1, 2))])
-    return _StreamPlan(full, counts, follows, cum_slots, max_rows)
+    return _StreamPlan(full, counts, follows, cum_slots, max_rows, bend=bend_only and not turns_only)
 
 
 def preisach_model_bytes(model: Any) -> bytes:

@@ -22,7 +22,7 @@
 extern "C" {
 #endif
 
-#define TSA_PROTOCOL_VERSION 14 /* what changed in each version: docs/protocol.md "Versions" */
+#define TSA_PROTOCOL_VERSION 15 /* what changed in each version: docs/protocol.md "Versions" */
 #define TSA_NUM_CHANNELS 4
 #define TSA_STREAM_MAX_TICKS 5   /* setpoint rows per STREAM_SETPOINTS frame */
 /* The setpoint ring holds 8-byte slots. A row takes one ("narrow": per channel the change in
@@ -32,6 +32,7 @@ extern "C" {
  * HELLO stream_capacity, ACK / NAK free_slots and STATUS stream_free count slots. */
 #define TSA_STREAM_NARROW_MAX_DELTA 32767
 #define TSA_STREAM_COUNTS_MAX_ROWS 10 /* rows per STREAM_COUNTS frame */
+#define TSA_STREAM_BEND_MAX_ROWS 10   /* rows per STREAM_BEND frame */
 #define TSA_PARAM_MAX_BYTES 88   /* largest parameter block carried by SET_PARAMS / PARAMS */
 #define TSA_LINK_WINDOW 4        /* commands the host may have in flight without a reply */
 #define TSA_LINK_REPLY_CACHE 7   /* replies the device keeps for re-sends: 2 W - 1 makes W exactly-once */
@@ -78,6 +79,7 @@ extern "C" {
     X(FLUSH_SETPOINTS,  flush_setpoints,  0x13, EMPTY,   EFFECT,  ACK)    /* empty the ring; streaming channels hold where they are */ \
     X(GET_ADAPTIVE,     get_adaptive,     0x14, EMPTY,   QUERY,   ADAPTIVE) /* the adaptive space: estimates, state, tick cost */ \
     X(GET_BEND_LOOP,    get_bend_loop,    0x15, EMPTY,   QUERY,   BEND_LOOP) /* the bending space's IMU loop: state, correction */ \
+    X(STREAM_BEND,      stream_bend,      0x16, PAYLOAD, EFFECT,  ACK)    /* STREAM_SETPOINTS of the arm's bending space, 10 (beta_d, alpha_d) rows */ \
     X(ACK,              ack,              0x80, PAYLOAD, REPLY,   NONE)   \
     X(NAK,              nak,              0x81, PAYLOAD, REPLY,   NONE)   \
     X(HELLO,            hello,            0x82, PAYLOAD, REPLY,   NONE)   \
@@ -89,7 +91,7 @@ extern "C" {
     X(MODELS,           models,           0x88, PAYLOAD, REPLY,   NONE)   \
     X(ADAPTIVE,         adaptive,         0x89, PAYLOAD, REPLY,   NONE)   \
     X(BEND_LOOP,        bend_loop,        0x8A, PAYLOAD, REPLY,   NONE)
-/* STREAM_SETPOINTS and STREAM_COUNTS append their rows when first_row is the device's next row;
+/* STREAM_SETPOINTS, STREAM_COUNTS and STREAM_BEND append their rows when first_row is the device's next row;
  * a frame whose rows were all appended already is acknowledged again; a gap: NAK TSA_ERR_SEQUENCE
  * naming next_row. */
 
@@ -232,7 +234,7 @@ tsa_status_t tsa_drive_desc_get(uint8_t index, tsa_code_desc_t *out);
 #define TSA_MODEL_CHECK_STAGED 3    /* staged bytes (STATE) */
 #define TSA_MODEL_CHECK_CONTENT 4   /* the model's own validation (its status: NAN, PARAM, FORMAT...) */
 #define TSA_MODEL_CHECK_STREAMING 5 /* MODEL_CHUNK while stream rows are queued (STATE) */
-/* STREAM_SETPOINTS / STREAM_COUNTS NAK field (error STATE): a model upload is staged but not
+/* STREAM_SETPOINTS / STREAM_COUNTS / STREAM_BEND NAK field (error STATE): a model upload is staged but not
  * committed (text: tsa_model_check_text). */
 #define TSA_FIELD_MODEL_STAGED 0xFE
 /* What a TSA_MODEL_CHECK_* or TSA_FIELD_MODEL_STAGED means, in English; NULL for other values
@@ -383,6 +385,21 @@ typedef struct {
     int32_t first[4];  /* the first row, encoder counts per channel */
     int16_t change[9][4]; /* [TSA_STREAM_COUNTS_MAX_ROWS - 1]: each further row minus the one before, counts */
 } tsa_msg_stream_counts_t;
+
+/* The compact stream of the arm's bending space (protocol 15): the (beta_d, alpha_d) of a row
+ * only, 10 rows in 84 bytes where STREAM_SETPOINTS carries 5 with two unread columns a row. The
+ * device turns each row into the three motors' turns as for STREAM_SETPOINTS in that space. */
+typedef struct {
+    float beta_rad;  /* bend beta_d, radians: clamped to [0, pi/3] (SP_CLAMPED) */
+    float alpha_rad; /* direction alpha_d, radians: taken modulo 2 pi */
+} tsa_stream_bend_row_t;
+
+typedef struct {
+    uint8_t rows;      /* rows used, 1..TSA_STREAM_BEND_MAX_ROWS */
+    uint8_t mask;      /* the arm's channels 0-2 (0x07), all in TSA_SPACE_BEND; they switch to STREAM */
+    uint16_t first_row; /* running index (mod 65536) of row[0]: must equal the device's next_row */
+    tsa_stream_bend_row_t row[10]; /* [TSA_STREAM_BEND_MAX_ROWS] */
+} tsa_msg_stream_bend_t;
 
 typedef struct {
     uint8_t mask;      /* channels whose faults are cleared */
