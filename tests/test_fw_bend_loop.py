@@ -159,9 +159,17 @@ def test_loop_on_with_the_imu_off_latches_absent() -> None:
         state = link.call("get_bend_loop")
         with pytest.raises(Nak) as refused:
             link.call("set_setpoint", value=[0.3, 0.5, 0.0, 0.0], mask=0x7)
+        row = int(link.status()["stream_next_row"])
+        with pytest.raises(Nak) as refused_stream:  # the compact bending stream too, nothing appended
+            link.call("stream_bend", rows=2, mask=0x7, first_row=row, row=[[0.3, 0.5], [0.31, 0.5]])
+        after = link.status()
         link.close()
     assert state["state"] & LOOP["fault_absent"]
     assert refused.value.fields["field"] & LOOP["fault_absent"]
+    nak = refused_stream.value.fields
+    assert nak["error"] == int(p.lib.TSA_ERR_STATE) and nak["block"] == NAK_BLOCK_BEND_LOOP
+    assert nak["field"] & LOOP["fault_absent"]
+    assert after["stream_next_row"] == row and after["stream_rows"] == 0
 
 
 def test_out_of_range_or_rule_breaking_block_is_refused_and_the_old_one_kept() -> None:

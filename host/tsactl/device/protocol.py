@@ -568,9 +568,9 @@ def nak_description(nak: Mapping[str, Any]) -> str:
                  + "; CLEAR_FAULTS on the arm's channels)")
     elif cmd in ("model_chunk", "model_commit") and fld in MODEL_CHECKS:
         text += f" ({MODEL_CHECKS[fld]})"
-    elif cmd == "stream_setpoints" and fld == int(lib.TSA_FIELD_MODEL_STAGED):
+    elif cmd in ("stream_setpoints", "stream_bend") and fld == int(lib.TSA_FIELD_MODEL_STAGED):
         text += f" ({model_check_text(fld)})"
-    elif cmd == "stream_setpoints" and fld < NUM_CHANNELS:
+    elif cmd in ("stream_setpoints", "stream_bend") and fld < NUM_CHANNELS:
         text += f" on channel {channel_number(fld)}"
     if int(nak["error"]) == int(lib.TSA_ERR_SEQUENCE) and "next_row" in nak:
         text += f" (the device appends row {int(nak['next_row'])} next; {int(nak['free_slots'])} free slots)"
