@@ -180,61 +180,40 @@ uint8_t lowest_channel(uint8_t bits)
     return c;
 }
 
-const uint8_t STREAM_FRAME_MAX_ROWS =
-    TSA_STREAM_BEND_MAX_ROWS > TSA_STREAM_MAX_TICKS ? TSA_STREAM_BEND_MAX_ROWS : TSA_STREAM_MAX_TICKS;
-
-// The bending rows of a frame into turns rows (channels 0-2; channel 3's column from `value`, 0
-// without): the device's inverse, ~5,000 cycles a row. The first bad row's status; *clamped: a
-// beta_d was outside the safe range.
-tsa_status_t bend_rows_to_turns(uint8_t rows, const BendRows &bend, const float (*value)[TSA_NUM_CHANNELS],
-                                float turns[][TSA_NUM_CHANNELS], bool *clamped)
+// The checks of a stream frame's mask before any row is read: the arm's channels in the bending
+// space together (*bend_mask: FW_BEND_MASK, or 0), bend_only (STREAM_BEND) nothing but them, and
+// the IMU loop without a latched fault when they stream. false: refused, the NAK sent.
+bool stream_mask_accepted(uint8_t mask, bool bend_only, uint8_t *bend_mask)
 {
-    const float *pair = bend.beta;
-    for (uint8_t r = 0; r < rows; ++r, pair += bend.stride) {
-        bool row_clamped = false;
-        tsa_status_t st = bend::to_turns(params_channel, pair[0], pair[1], turns[r], &row_clamped);
-        if (st != TSA_OK) {
-            return st;
-        }
-        turns[r][3] = value ? value[r][3] : 0.0f;
-        *clamped = *clamped || row_clamped;
+    uint8_t bad = TSA_NO_FIELD;
+    tsa_status_t st = bend::mask_of(mask, params_channel, bend_mask, &bad);
+    if (st == TSA_OK && bend_only && (*bend_mask == 0 || mask != *bend_mask)) {
+        st = TSA_ERR_STATE;  // the first channel outside the arm, or the arm's first (none in the space)
+        bad = *bend_mask == 0 ? 0u : lowest_channel((uint8_t)(mask & ~*bend_mask));
     }
-    return TSA_OK;
+    if (st != TSA_OK) {
+        nak((uint8_t)st, bad);
+        return false;
+    }
+    if (*bend_mask && bend_loop::latched()) {
+        nak(TSA_ERR_STATE, bend_loop::latched(), TSA_NAK_BLOCK_BEND_LOOP);  // the IMU loop lost its IMU
+        return false;
+    }
+    return true;
 }
 
-// Appends the rows of a stream frame whose first_row is the device's next row, or refuses them
-// all, and replies. Columns of mask in each channel's setpoint space in `value`, with the arm's
-// bending rows at `bend` when channels 0-2 are in the bending space; value nullptr: a frame of
-// bending rows only (STREAM_BEND), refused unless mask is the arm's channels in that space.
-// Model-space columns keep the desired value (checked against the model now, converted by it in
-// the tick); TSA-space columns are turned into turns by to_turns; turns columns are checked and
-// converted by stream_push itself. Any bad value: NAK naming the channel, nothing appended.
-void stream_frame(uint8_t mask, uint8_t rows, const float (*value)[TSA_NUM_CHANNELS], const BendRows &bend)
+// Appends the rows of a stream frame whose first_row is the device's next row and whose mask
+// passed stream_mask_accepted, or refuses them all, and replies. values: the rows, the arm's
+// columns in turns when bend_mask is set (bend_clamped: a beta_d was clamped), the other columns
+// in each channel's setpoint space: model-space columns keep the desired value (checked against
+// the model now, converted by it in the tick); TSA-space columns are turned into turns by
+// to_turns; turns columns are checked and converted by stream_push itself. Any bad value: NAK
+// naming the channel, nothing appended.
+void push_frame(uint8_t mask, uint8_t rows, const float (*values)[TSA_NUM_CHANNELS], uint8_t bend_mask,
+                bool bend_clamped)
 {
     uint8_t kinds = 0;
     uint8_t slow_mask = 0;
-    uint8_t bend_mask = 0, bad = TSA_NO_FIELD;
-    bool clamped = false;
-    tsa_status_t bst = bend::mask_of(mask, params_channel, &bend_mask, &bad);
-    if (bst == TSA_OK && value == nullptr && (bend_mask == 0 || mask != bend_mask)) {
-        bst = TSA_ERR_STATE;  // the first channel outside the arm, or the arm's first (none in the space)
-        bad = bend_mask == 0 ? 0u : lowest_channel((uint8_t)(mask & ~bend_mask));
-    }
-    float bend_rows[STREAM_FRAME_MAX_ROWS][TSA_NUM_CHANNELS];  // the rows with the arm's columns in turns
-    const float(*values)[TSA_NUM_CHANNELS] = value;
-    if (bst == TSA_OK && bend_mask && bend_loop::latched()) {
-        nak(TSA_ERR_STATE, bend_loop::latched(), TSA_NAK_BLOCK_BEND_LOOP);  // the IMU loop lost its IMU
-        return;
-    }
-    if (bst == TSA_OK && bend_mask) {
-        bst = bend_rows_to_turns(rows, bend, value, bend_rows, &clamped);
-        bad = 0;
-        values = bend_rows;
-    }
-    if (bst != TSA_OK) {
-        nak((uint8_t)bst, bad);
-        return;
-    }
     for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {
         uint8_t space = params_channel[c].setpoint_space;
         if ((mask & (1u << c)) && !(bend_mask & (1u << c))) {
@@ -242,7 +221,7 @@ void stream_frame(uint8_t mask, uint8_t rows, const float (*value)[TSA_NUM_CHANN
                 kinds |= (uint8_t)(control::STREAM_COLUMN_MODEL << (2u * c));
             } else if (space == TSA_SPACE_ADAPTIVE) {
                 kinds |= (uint8_t)(control::STREAM_COLUMN_MODEL << (2u * c));
-                uint8_t check = adaptive::start_check(c, value[0][c]);
+                uint8_t check = adaptive::start_check(c, values[0][c]);
                 if (check != TSA_ADAPTIVE_CHECK_OK) {
                     nak(TSA_ERR_STATE, check, TSA_NAK_BLOCK_ADAPTIVE);  // why it cannot start
                     return;
@@ -269,11 +248,49 @@ void stream_frame(uint8_t mask, uint8_t rows, const float (*value)[TSA_NUM_CHANN
         nak((uint8_t)st, bad_channel);  // TSA_ERR_SIZE (more rows than free slots): no channel named
         return;
     }
-    if (clamped) {
+    if (bend_clamped) {
         bend::flag_clamped();
     }
     stream_next_row = (uint16_t)(stream_next_row + rows);
     ack();
+}
+
+// The bending rows of a frame into turns rows (channels 0-2; channel 3's column from `value`, 0
+// without): the device's inverse, ~5,000 cycles a row. The first bad row's status; *clamped: a
+// beta_d was outside the safe range.
+tsa_status_t bend_rows_to_turns(uint8_t rows, const BendRows &bend, const float (*value)[TSA_NUM_CHANNELS],
+                                float turns[][TSA_NUM_CHANNELS], bool *clamped)
+{
+    const float *pair = bend.beta;
+    for (uint8_t r = 0; r < rows; ++r, pair += bend.stride) {
+        bool row_clamped = false;
+        tsa_status_t st = bend::to_turns(params_channel, pair[0], pair[1], turns[r], &row_clamped);
+        if (st != TSA_OK) {
+            return st;
+        }
+        turns[r][3] = value ? value[r][3] : 0.0f;
+        *clamped = *clamped || row_clamped;
+    }
+    return TSA_OK;
+}
+
+const uint8_t BEND_FRAME_MAX_ROWS =
+    TSA_STREAM_BEND_MAX_ROWS > TSA_STREAM_MAX_TICKS ? TSA_STREAM_BEND_MAX_ROWS : TSA_STREAM_MAX_TICKS;
+
+// push_frame of a frame of bending rows: all of them into turns first, so a bad row refuses the
+// frame whole (NAK naming channel 0). Out of line, with the turns on its own stack frame: a frame
+// of other spaces does not carry them.
+__attribute__((noinline)) void push_bend_frame(uint8_t mask, uint8_t rows, const float (*value)[TSA_NUM_CHANNELS],
+                                               const BendRows &bend)
+{
+    float turns[BEND_FRAME_MAX_ROWS][TSA_NUM_CHANNELS];
+    bool clamped = false;
+    tsa_status_t st = bend_rows_to_turns(rows, bend, value, turns, &clamped);
+    if (st != TSA_OK) {
+        nak((uint8_t)st, 0);
+        return;
+    }
+    push_frame(mask, rows, turns, FW_BEND_MASK, clamped);
 }
 
 }  // namespace
@@ -532,8 +549,15 @@ void cmd_set_setpoint(const Payload &in)
 void cmd_stream_setpoints(const Payload &in)
 {
     const tsa_msg_stream_setpoints_t &m = in.stream_setpoints;
-    if (stream_rows_are_next(m.first_row, m.rows, TSA_STREAM_MAX_TICKS)) {
-        stream_frame(m.mask, m.rows, m.value, BendRows{&m.value[0][0], TSA_NUM_CHANNELS});
+    uint8_t bend_mask = 0;
+    if (!stream_rows_are_next(m.first_row, m.rows, TSA_STREAM_MAX_TICKS) ||
+        !stream_mask_accepted(m.mask, false, &bend_mask)) {
+        return;
+    }
+    if (bend_mask) {
+        push_bend_frame(m.mask, m.rows, m.value, BendRows{&m.value[0][0], TSA_NUM_CHANNELS});
+    } else {
+        push_frame(m.mask, m.rows, m.value, 0, false);
     }
 }
 
@@ -691,8 +715,10 @@ void cmd_flush_setpoints(const Payload &)
 void cmd_stream_bend(const Payload &in)
 {
     const tsa_msg_stream_bend_t &m = in.stream_bend;
-    if (stream_rows_are_next(m.first_row, m.rows, TSA_STREAM_BEND_MAX_ROWS)) {
-        stream_frame(m.mask, m.rows, nullptr, BendRows{&m.row[0].beta_rad, 2});
+    uint8_t bend_mask = 0;
+    if (stream_rows_are_next(m.first_row, m.rows, TSA_STREAM_BEND_MAX_ROWS) &&
+        stream_mask_accepted(m.mask, true, &bend_mask)) {
+        push_bend_frame(m.mask, m.rows, nullptr, BendRows{&m.row[0].beta_rad, 2});
     }
 }
 
