@@ -292,11 +292,20 @@ def _bend_stream_figures(elf: Path) -> list[dict]:
             t = np.arange(0.0, 3.0, 0.001)
             rows = np.column_stack([0.5 + 0.4 * np.sin(2 * np.pi * 0.5 * t), 1.0 + 0.5 * np.sin(2 * np.pi * 0.3 * t),
                                     np.zeros_like(t)])
-            dev.diag()  # a fresh window
+            d0 = dev.diag()  # a fresh window
             res = dev.stream(Trajectory(t, rows, (1, 2, 3), "bend_rad", "hold"), wall_timeout_s=120.0)
             d = dev.diag()
     mean = d["tick_cycles_sum"] / max(1, d["tick_count"])
+    # The main loop's cycles: the window's less the tick's and the sleep's (ISR time inside a sleep
+    # span counts as sleep); the rows a second the device could take: what the tick leaves, over them.
+    window = 16000.0 * ((d["tick"] - d0["tick"]) & 0xFFFFFFFF)
+    main = max(1.0, window - d["tick_cycles_sum"] - d["sleep_cycles"])
     return [
+        {"name": "fw_main_cycles_per_row_bend_stream_1khz", "value": main / len(t), "unit": "cycles"},
+        {"name": "fw_rows_per_s_capacity_bend_stream_1khz",
+         "value": 1000.0 * (window - d["tick_cycles_sum"]) / main * len(t) / max(1.0, window / 16000.0),
+         "unit": "rows/s"},
+        {"name": "fw_stack_never_touched_bend_stream_1khz", "value": d["stack_free_min"], "unit": "bytes"},
         {"name": "fw_tick_cycles_mean_bend_stream_1khz", "value": mean, "unit": "cycles"},
         {"name": "fw_tick_cycles_max_bend_stream_1khz", "value": d["tick_cycles_max"], "unit": "cycles"},
         {"name": "fw_tick_load_max_bend_stream_1khz", "value": 100.0 * d["tick_cycles_max"] / 16000.0, "unit": "%"},
@@ -337,5 +346,6 @@ FIGURES: tuple[str, ...] = (
         "fw_tick_overruns_model_streams", "fw_stream_underruns_model_streams")),
     "fw_encoder_max_lossless_edge_rate_4ch", "fw_encoder_first_loss_edge_rate_4ch",
     "fw_tick_cycles_mean_bend_stream_1khz", "fw_tick_cycles_max_bend_stream_1khz", "fw_tick_load_max_bend_stream_1khz",
-    "fw_tick_overruns_bend_stream_1khz", "fw_stream_underruns_bend_stream_1khz",
+    "fw_tick_overruns_bend_stream_1khz", "fw_stream_underruns_bend_stream_1khz", "fw_main_cycles_per_row_bend_stream_1khz",
+    "fw_rows_per_s_capacity_bend_stream_1khz", "fw_stack_never_touched_bend_stream_1khz",
 )
