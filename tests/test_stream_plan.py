@@ -81,3 +81,31 @@ def test_the_arms_bending_rows_go_as_stream_bend_ten_a_frame_two_slots_a_row() -
         start += k
     assert starts == [0, 10, 20]
     assert np.array_equal(np.diff(plan.cum_slots), np.full(n, 2))
+
+
+def test_board_streams_a_bending_trajectory_as_stream_bend_frames_to_the_fake_device() -> None:
+    """Board.stream over the link to the test double: the arm's channels in the bending space go
+    as STREAM_BEND frames, 10 rows each, and the double plays every (beta_d, alpha_d) once, in order;
+    channels 1-2 in the turns space go as STREAM_COUNTS."""
+    from fakes.fake_device import FakeDevice
+
+    from tsactl.device.board import Board
+    from tsactl.runs.trajectory import Trajectory
+
+    t = np.arange(0.0, 0.025, 0.001)
+    rows = np.column_stack([0.2 + 0.01 * np.arange(t.size), 1.0 - 0.02 * np.arange(t.size), np.zeros_like(t)])
+    with FakeDevice(tick_s=0.001, decimation=10) as dev:
+        with Board.connect(dev.url, reply_timeout_s=5.0) as board:
+            board.set_params("global", {"tick_period_us": 1000, "telemetry_decimation": 10})
+            board.set_bend_space()
+            board.stream(Trajectory(t, rows, (1, 2, 3), "bend_rad", "hold"))
+            bend_frames = [f for name, f in dev.executed if name == "stream_bend"]
+            played = [r[:2] for r in dev.streamed_rows]
+            board.set_bend_space(False)
+            dev.executed.clear()
+            board.stream(Trajectory(t, rows[:, :2], (1, 2), "motor_rev", "hold"))
+            turns_frames = {name for name, _ in dev.executed if name.startswith("stream_")}
+    assert [f["rows"] for f in bend_frames] == [10, 10, rows.shape[0] - 20]
+    assert all(f["mask"] == 0x7 for f in bend_frames)
+    np.testing.assert_allclose(played[: rows.shape[0]], rows[:, :2], rtol=1e-6)
+    assert turns_frames == {"stream_counts"}
