@@ -46,8 +46,9 @@ CATEGORIES: list[tuple[str, tuple[str, ...]]] = [
     ("stream command (cmd_stream, to_turns, stream_push)", (
         "commands::cmd_stream_setpoints", "commands::cmd_stream_counts", "commands::cmd_stream_bend",
         "commands::stream_rows_are_next", "commands::stream_mask_accepted", "commands::push_frame",
-        "commands::push_bend_frame", "bend_rows_to_turns", "commands::stream_value", "commands::to_turns", "control::stream_push", "control::stream_push_counts",
-        "control::place_row", "control::publish_rows", "models::stream_check", "tsa_kin_*")),
+        "commands::push_bend_frame", "bend_rows_to_turns", "commands::stream_value", "commands::to_turns",
+        "control::stream_push", "control::stream_push_counts", "control::place_row", "control::publish_rows",
+        "models::stream_check", "tsa_kin_*")),
     ("other commands (handle_frame, replies)", (
         "handle_frame", "ran_before", "note_run", "forget_session", "hostlink::reply", "hostlink::ack",
         "hostlink::nak", "commands::cmd_*", "control::take_effect", "control::lease_renew")),

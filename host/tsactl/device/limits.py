@@ -2,7 +2,7 @@
 before anything is streamed (``tsactl run`` warns with the counts, ``--strict`` refuses).
 
 The device clamps each row to ``limit_min_rev`` .. ``limit_max_rev`` in motor turns as it is
-appended (docs/protocol.md, STREAM_SETPOINTS / STREAM_COUNTS). The rows are the trajectory
+appended (docs/protocol.md, STREAM_SETPOINTS / STREAM_COUNTS / STREAM_BEND). The rows are the trajectory
 sampled at the control tick, as ``Board.stream`` sends them. Per space:
 
 - ``motor_rev``: the rows themselves (encoder counts when every channel streamed is in the turns
@@ -11,7 +11,10 @@ sampled at the control tick, as ``Board.stream`` sends them. Per space:
   ``tsactl.models.turns_from_contraction`` with the channel's ``tsa_*`` parameters), compared in float32;
 - model spaces (hysteretic, TCS contraction): not computed; the limit applies to the turns the
   device's model gives in the tick, which depend on the model's state. The device's SP_CLAMPED
-  flag in the telemetry tells afterwards.
+  flag in the telemetry tells afterwards;
+- ``bend_rad`` (the arm's bending space, STREAM_BEND): not computed; the limit applies to the
+  turns of the device's inverse of each (beta_d, alpha_d) row (SP_CLAMPED tells, and flags a
+  beta_d beyond pi/3 clamped too).
 """
 
 from __future__ import annotations
