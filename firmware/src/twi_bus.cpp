@@ -23,12 +23,12 @@ void finish(bool ok)
     fn(ok, data_i);
 }
 
-}  // namespace
-
-// TWI master state machine, one step per bus event (datasheet status codes).
-ISR(TWI_vect)
+// The master state machine, one step per bus event (status: TWSR's status bits, the datasheet's
+// codes). The ISR below runs the per-byte cases in assembly, case for case as written here, and
+// calls this for the rest: the finish paths and the error statuses.
+void step(uint8_t status)
 {
-    switch (TWSR & 0xF8u) {
+    switch (status) {
     case 0x08:  // START sent
     case 0x10:  // repeated START
         TWDR = sla;
@@ -58,6 +58,127 @@ ISR(TWI_vect)
         finish(false);
         break;
     }
+}
+
+}  // namespace
+
+// One interrupt per bus event (9 bit times apart: 22.5 us at 400 kHz, up to 44 in a 1 ms tick
+// while the IMU reads), most of them nested in the control tick, so the ISR is hand-written: the
+// per-byte cases (START or repeated START -> SLA; SLA+W or data ACKed -> the next byte; SLA+R
+// ACKed; byte received with ACK) save SREG, r24, r25, r30 and r31 only. The rest (the last byte
+// written or read, every error status) saves the other call-clobbered registers and RAMPZ and
+// calls step(), which finishes the transaction and calls the client's done(). Labels: 8 START,
+// 28 SLA+W / data ACKed, 40 SLA+R ACKed, 50 byte received, 9 TWCR written, 0 return, 1 step().
+// A received byte is stored at data_i < data_len: the previous step ACKed it only then.
+ISR(TWI_vect, ISR_NAKED)
+{
+    asm volatile(
+        "push r24\n\t"
+        "in r24, __SREG__\n\t"
+        "push r24\n\t"
+        "push r25\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "lds r24, %[twsr]\n\t"
+        "andi r24, 0xF8\n\t"  // the status (step's argument on the way to 1)
+        "cpi r24, 0x50\n\t"   // the most frequent first: a read's bytes
+        "breq 50f\n\t"
+        "cpi r24, 0x08\n\t"
+        "breq 8f\n\t"
+        "cpi r24, 0x40\n\t"
+        "breq 40f\n\t"
+        "cpi r24, 0x28\n\t"
+        "breq 28f\n\t"
+        "cpi r24, 0x18\n\t"
+        "breq 28f\n\t"
+        "cpi r24, 0x10\n\t"
+        "breq 8f\n\t"
+        "rjmp 1f\n"
+        "8:\n\t"  // START or repeated START: TWDR = sla, twi_next(0)
+        "lds r24, %[sla]\n\t"
+        "sts %[twdr], r24\n\t"
+        "ldi r24, %[next_nack]\n\t"
+        "rjmp 9f\n"
+        "28:\n\t"  // SLA+W or data ACKed: TWDR = data[data_i++], twi_next(0); all written: step()
+        "lds r25, %[data_i]\n\t"
+        "lds r30, %[data_len]\n\t"
+        "cp r25, r30\n\t"
+        "brsh 1f\n\t"
+        "lds r30, %[data]\n\t"
+        "lds r31, %[data]+1\n\t"
+        "add r30, r25\n\t"
+        "brcc 2f\n\t"
+        "inc r31\n"
+        "2:\n\t"
+        "ld r24, Z\n\t"
+        "sts %[twdr], r24\n\t"
+        "inc r25\n\t"
+        "sts %[data_i], r25\n\t"
+        "ldi r24, %[next_nack]\n\t"
+        "rjmp 9f\n"
+        "50:\n\t"  // byte received, ACK sent: data[data_i++] = TWDR, then as 40
+        "lds r25, %[data_i]\n\t"
+        "lds r30, %[data]\n\t"
+        "lds r31, %[data]+1\n\t"
+        "add r30, r25\n\t"
+        "brcc 3f\n\t"
+        "inc r31\n"
+        "3:\n\t"
+        "lds r24, %[twdr]\n\t"
+        "st Z, r24\n\t"
+        "inc r25\n\t"
+        "sts %[data_i], r25\n"
+        "40:\n\t"  // SLA+R ACKed: twi_next(data_i + 1 < data_len)
+        "lds r25, %[data_i]\n\t"
+        "inc r25\n\t"
+        "lds r30, %[data_len]\n\t"
+        "ldi r24, %[next_nack]\n\t"
+        "cp r25, r30\n\t"
+        "brsh 9f\n\t"
+        "ldi r24, %[next_ack]\n"
+        "9:\n\t"
+        "sts %[twcr], r24\n"
+        "0:\n\t"
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "pop r25\n\t"
+        "pop r24\n\t"
+        "out __SREG__, r24\n\t"
+        "pop r24\n\t"
+        "reti\n"
+        "1:\n\t"  // step(status) with the rest of the call-clobbered registers saved
+        "push r0\n\t"
+        "push r1\n\t"
+        "in r0, %[rampz]\n\t"
+        "push r0\n\t"
+        "clr r1\n\t"
+        "push r18\n\t"
+        "push r19\n\t"
+        "push r20\n\t"
+        "push r21\n\t"
+        "push r22\n\t"
+        "push r23\n\t"
+        "push r26\n\t"
+        "push r27\n\t"
+        "call %x[step]\n\t"
+        "pop r27\n\t"
+        "pop r26\n\t"
+        "pop r23\n\t"
+        "pop r22\n\t"
+        "pop r21\n\t"
+        "pop r20\n\t"
+        "pop r19\n\t"
+        "pop r18\n\t"
+        "pop r0\n\t"
+        "out %[rampz], r0\n\t"
+        "pop r1\n\t"
+        "pop r0\n\t"
+        "rjmp 0b\n\t"
+        :
+        : [twsr] "n"(_SFR_MEM_ADDR(TWSR)), [twdr] "n"(_SFR_MEM_ADDR(TWDR)), [twcr] "n"(_SFR_MEM_ADDR(TWCR)),
+          [rampz] "n"(_SFR_IO_ADDR(RAMPZ)), [sla] "i"(&sla), [data] "i"(&data), [data_len] "i"(&data_len),
+          [data_i] "i"(&data_i), [step] "i"(step), [next_nack] "n"(_BV(TWINT) | _BV(TWEN) | _BV(TWIE)),
+          [next_ack] "n"(_BV(TWINT) | _BV(TWEN) | _BV(TWIE) | _BV(TWEA)));
 }
 
 namespace twi {
