@@ -65,6 +65,7 @@ class SimavrRun:
     last: dict[int, int]          # id -> cycles of its last call
     stats: dict[int, CallStats]   # ids marked more than once
     data: bytes                   # bytes the program wrote to GPIOR2
+    twi: bytes = b""              # (register, value) pairs written to GPIOR1 (0x4A), TWDR (0xBB), TWCR (0xBC)
 
 
 def run_in_simavr(elf: Path) -> SimavrRun:
@@ -79,4 +80,6 @@ def run_in_simavr(elf: Path) -> SimavrRun:
             result.stats[int(parts[1])] = CallStats(int(parts[2]), float(parts[3]), int(parts[4]), int(parts[5]))
         elif len(parts) == 2 and parts[0] == "bytes":
             result.data = bytes.fromhex(parts[1])
+        elif len(parts) == 2 and parts[0] == "twi":
+            result.twi = bytes.fromhex(parts[1])
     return result

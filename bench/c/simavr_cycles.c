@@ -3,7 +3,13 @@
  * id and the following write of 0, minus the marker overhead (call id 1): one "id cycles" line per
  * id (its last call). Ids marked more than once also get a "stats id calls mean max min" line
  * over all their calls (overhead subtracted). Bytes written to GPIOR2 are printed as one
- * "bytes <hex>" line. */
+ * "bytes <hex>" line.
+ *
+ * For TWI programs (tests/c/avr_twi_isr.cpp): a byte written to GPIOR1 is put in TWSR as it is
+ * (the bus event the program enters its TWI ISR for; the simulated TWI module's own status follows
+ * its own bus, where no device answers), and every write to GPIOR1, TWDR or TWCR is printed, in
+ * order, as register-value pairs on one "twi <hex>" line (data addresses: 0x4A GPIOR1, 0xBB TWDR,
+ * 0xBC TWCR). */
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -13,6 +19,10 @@
 
 #define GPIOR0_DATA_ADDR 0x3E
 #define GPIOR2_DATA_ADDR 0x4B
+#define GPIOR1_DATA_ADDR 0x4A
+#define TWSR_DATA_ADDR 0xB9
+#define TWDR_DATA_ADDR 0xBB
+#define TWCR_DATA_ADDR 0xBC
 #define MAX_IDS 64
 #define MAX_BYTES (1L << 20)
 
@@ -26,8 +36,22 @@ typedef struct {
     int current;
     uint8_t bytes[MAX_BYTES];
     long n_bytes;
+    uint8_t twi[MAX_BYTES];
+    long n_twi;
     int overflow;
 } marks_t;
+
+static void on_twi_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
+{
+    marks_t *m = (marks_t *)param;
+    if (addr == GPIOR1_DATA_ADDR) avr->data[TWSR_DATA_ADDR] = v;
+    if (m->n_twi + 2 <= MAX_BYTES) {
+        m->twi[m->n_twi++] = (uint8_t)addr;
+        m->twi[m->n_twi++] = v;
+    } else {
+        m->overflow = 1;
+    }
+}
 
 static void on_gpior2(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
 {
@@ -81,6 +105,9 @@ int main(int argc, char **argv)
     for (i = 0; i < MAX_IDS; ++i) marks.cycles[i] = -1;
     avr_register_io_write(avr, GPIOR0_DATA_ADDR, on_gpior0, &marks);
     avr_register_io_write(avr, GPIOR2_DATA_ADDR, on_gpior2, &marks);
+    avr_register_io_write(avr, GPIOR1_DATA_ADDR, on_twi_write, &marks);
+    avr_register_io_write(avr, TWDR_DATA_ADDR, on_twi_write, &marks);
+    avr_register_io_write(avr, TWCR_DATA_ADDR, on_twi_write, &marks);
     do {
         state = avr_run(avr);
     } while (state != cpu_Done && state != cpu_Crashed && ++steps < 4000000000L);
@@ -89,7 +116,7 @@ int main(int argc, char **argv)
         return 1;
     }
     if (marks.overflow) {
-        fprintf(stderr, "more than %ld bytes on GPIOR2\n", (long)MAX_BYTES);
+        fprintf(stderr, "more than %ld bytes on GPIOR2 or TWI writes\n", (long)MAX_BYTES);
         return 1;
     }
     for (i = 2; i < MAX_IDS; ++i)
@@ -103,6 +130,12 @@ int main(int argc, char **argv)
         printf("bytes ");
         long b;
         for (b = 0; b < marks.n_bytes; ++b) printf("%02x", marks.bytes[b]);
+        printf("\n");
+    }
+    if (marks.n_twi > 0) {
+        printf("twi ");
+        long b;
+        for (b = 0; b < marks.n_twi; ++b) printf("%02x", marks.twi[b]);
         printf("\n");
     }
     return 0;

@@ -23,6 +23,11 @@ void init();  // bit rate (idempotent)
 bool start(uint8_t address, bool read, uint8_t *buf, uint8_t len, DoneFn done);
 bool busy();
 
+// One bus event of the transaction in flight, in C (status: TWSR's status bits): the state machine
+// the TWI ISR's assembly runs case for case. The ISR calls it for the last byte and the error
+// statuses; tests/c/avr_twi_isr.cpp runs it beside the ISR.
+void step(uint8_t status);
+
 }  // namespace twi
 
 #endif

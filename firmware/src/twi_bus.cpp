@@ -23,10 +23,10 @@ void finish(bool ok)
     fn(ok, data_i);
 }
 
-// The master state machine, one step per bus event (status: TWSR's status bits, the datasheet's
-// codes). The ISR below runs the per-byte cases in assembly, case for case as written here, and
-// calls this for the rest: the finish paths and the error statuses.
-void step(uint8_t status)
+}  // namespace
+
+// The master state machine, one step per bus event (the datasheet's status codes).
+void twi::step(uint8_t status)
 {
     switch (status) {
     case 0x08:  // START sent
@@ -59,8 +59,6 @@ void step(uint8_t status)
         break;
     }
 }
-
-}  // namespace
 
 // One interrupt per bus event (9 bit times apart: 22.5 us at 400 kHz, up to 44 in a 1 ms tick
 // while the IMU reads), most of them nested in the control tick, so the ISR is hand-written: the
@@ -177,7 +175,7 @@ ISR(TWI_vect, ISR_NAKED)
         :
         : [twsr] "n"(_SFR_MEM_ADDR(TWSR)), [twdr] "n"(_SFR_MEM_ADDR(TWDR)), [twcr] "n"(_SFR_MEM_ADDR(TWCR)),
           [rampz] "n"(_SFR_IO_ADDR(RAMPZ)), [sla] "i"(&sla), [data] "i"(&data), [data_len] "i"(&data_len),
-          [data_i] "i"(&data_i), [step] "i"(step), [next_nack] "n"(_BV(TWINT) | _BV(TWEN) | _BV(TWIE)),
+          [data_i] "i"(&data_i), [step] "i"(twi::step), [next_nack] "n"(_BV(TWINT) | _BV(TWEN) | _BV(TWIE)),
           [next_ack] "n"(_BV(TWINT) | _BV(TWEN) | _BV(TWIE) | _BV(TWEA)));
 }
 
