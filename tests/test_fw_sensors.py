@@ -147,6 +147,40 @@ def test_ads1115_sampled_at_the_configured_rate(tick_us: int, rate_code: int) ->
     assert tel and all(t["length_centi_mm"] != 65535 for t in tel)
 
 
+def test_absent_ads1115_counts_errors_and_is_picked_up_when_it_returns() -> None:
+    """The ADS1115 taken off the bus (its address NACKed, every TWI transaction ends at SLA):
+    each due read counts an error and the length reads as none; put back, the firmware writes
+    the config again and reads valid lengths with no further errors. At 860 SPS and an 8 ms tick
+    a read is due every tick."""
+    require_sim()
+    with SimulatedBoard(elf=FW_ELF, channel_plants=RIG_PLANTS) as board:
+        link = _rig_link(board, ads_data_rate=7)
+        link.wait_sim(0.2)
+        before = get_models(link)
+        board.set_analog("ads0", present=False)
+        t0 = link.status()["tick"]
+        link.wait_sim(0.2)
+        absent = get_models(link)
+        t1 = link.status()["tick"]
+        absent_tel = [t for t in link.telemetry if t["tick"] > t0 + 2]
+        board.set_analog("ads0", present=True)
+        link.wait_sim(0.2)
+        back = get_models(link)
+        link.wait_sim(0.2)
+        later = get_models(link)
+        back_tel = link.telemetry[-1]
+        link.close()
+    assert before["ads_errors"] == 0 and math.isfinite(before["length_mm"])
+    errors = absent["ads_errors"] - before["ads_errors"]
+    assert t1 - t0 >= 20
+    assert 0.9 * (t1 - t0) <= errors <= t1 - t0 + 3, (errors, t1 - t0)  # one failed transaction per due read
+    assert math.isnan(absent["length_mm"])
+    assert absent_tel and all(t["length_centi_mm"] == 65535 for t in absent_tel)
+    assert ((later["ads_samples"] - back["ads_samples"]) & 0xFFFF) >= 20
+    assert later["ads_errors"] == back["ads_errors"]
+    assert math.isfinite(later["length_mm"]) and back_tel["length_centi_mm"] != 65535
+
+
 def test_sensors_off_read_nan_and_bad_transfer_is_refused() -> None:
     require_sim()
     with SimulatedBoard(elf=FW_ELF, channel_plants=RIG_PLANTS) as board:

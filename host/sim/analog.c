@@ -133,7 +133,7 @@ static void on_twi_from_avr(struct avr_irq_t *irq, uint32_t value, void *param) 
         a->sla_w_pending = !(v.u.twi.addr & 1u);
         a->selected = 0;
         a->index = 0;
-        if ((v.u.twi.addr >> 1) == ADS1115_ADDRESS) {
+        if ((v.u.twi.addr >> 1) == ADS1115_ADDRESS && !a->ads_absent) {
             a->selected = v.u.twi.addr;
             a->ads_transactions++;
             /* a read starts with the pointed register latched, MSB first */

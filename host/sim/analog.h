@@ -41,6 +41,7 @@ typedef struct {
     uint64_t ads_conversions, ads_transactions;
     uint8_t read_latch[2];
     int sla_w_pending;            /* an SLA+W was just sent: its status code needs the 1.6 fix */
+    int ads_absent;               /* the ADS1115 off the bus: its address is not acknowledged */
     uint64_t twi_status_fixes, twint_fixes;
 } analog_t;
 

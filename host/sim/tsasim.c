@@ -515,13 +515,20 @@ static void cmd_imu(long id, const jl_object_t *o) {
 }
 
 /* {"cmd":"analog","input":"adc0"|"ads0".., then "volts": V (constant) or "channel": c,
- * "offset_V", "V_per_turn" (linear in that channel's true turns); no field: just report. */
+ * "offset_V", "V_per_turn" (linear in that channel's true turns); with an ADS1115 input also
+ * "present": false takes the part off the bus (its address NACKed), true puts it back; no field:
+ * just report. */
 static void cmd_analog(long id, const jl_object_t *o) {
     const jl_field_t *in = jl_get(o, "input");
     if (!in || in->kind != JL_STRING) { reply_error(id, "analog needs \"input\": \"adc0\"..\"adc15\" or \"ads0\"..\"ads3\""); return; }
     analog_source_t *src = analog_find(&S.analog, in->str);
     if (!src) { reply_error(id, "unknown analog input \"%s\"; allowed: adc0..adc15 (ATmega ADC pins), ads0..ads3 (ADS1115 AIN0..3)", in->str); return; }
-    const jl_field_t *v = jl_get(o, "volts"), *c = jl_get(o, "channel");
+    const jl_field_t *v = jl_get(o, "volts"), *c = jl_get(o, "channel"), *pr = jl_get(o, "present");
+    if (pr && (pr->kind != JL_BOOL || strncmp(in->str, "ads", 3) != 0)) {
+        reply_error(id, "\"present\" (true/false) is for the ADS1115's inputs ads0..ads3");
+        return;
+    }
+    if (pr) S.analog.ads_absent = pr->number == 0;
     if (v && c) { reply_error(id, "give either \"volts\" (constant) or \"channel\" (linear in its turns), not both"); return; }
     if (v) {
         if (v->kind != JL_NUMBER || !(fabs(v->number) <= 10)) { reply_error(id, "volts must be a number within +-10"); return; }
@@ -537,10 +544,10 @@ static void cmd_analog(long id, const jl_object_t *o) {
         src->V_per_turn = (gain && gain->kind == JL_NUMBER) ? gain->number : 0.0;
     }
     ctl_printf("{\"id\":%ld,\"ok\":true,\"input\":\"%s\",\"mode\":%d,\"volts_now\":%.9g,\"adc_conversions\":%llu,"
-               "\"ads_conversions\":%llu,\"ads_transactions\":%llu}\n",
+               "\"ads_conversions\":%llu,\"ads_transactions\":%llu,\"ads_present\":%s}\n",
                id, in->str, (int)src->mode, analog_source_volts(src, &S.board),
                (unsigned long long)S.analog.adc_conversions, (unsigned long long)S.analog.ads_conversions,
-               (unsigned long long)S.analog.ads_transactions);
+               (unsigned long long)S.analog.ads_transactions, S.analog.ads_absent ? "false" : "true");
     fflush(S.ctl);
 }
 

@@ -418,14 +418,18 @@ class SimulatedBoard:
         channel: int | None = None,
         offset_V: float = 0.0,
         V_per_turn: float = 0.0,
+        present: bool | None = None,
     ) -> dict[str, Any]:
         """Source of an analog input: "adc0".."adc15" (ATmega ADC pins, 0..5 V) or "ads0".."ads3"
         (ADS1115 AIN0..3 on TWI). Either a constant ``volts`` or, with ``channel``,
         offset_V + V_per_turn * (that channel's true turns). Without either it only reports
-        (``volts_now`` and conversion counters)."""
+        (``volts_now`` and conversion counters). ``present`` (an ADS1115 input): False takes the
+        ADS1115 off the bus (its address NACKed), True puts it back."""
         if volts is not None and channel is not None:
             raise ValueError("give either volts (constant) or channel (linear in its turns), not both")
         fields: dict[str, Any] = {"input": input}
+        if present is not None:
+            fields["present"] = bool(present)
         if volts is not None:
             fields["volts"] = float(volts)
         if channel is not None:
