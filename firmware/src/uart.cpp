@@ -275,19 +275,29 @@ inline uint32_t frame_crc(uint8_t seq, uint8_t type, const uint8_t *payload, uin
     return tsa_crc32(tsa_crc32(0, header, sizeof(header)), payload, len);
 }
 
-inline void put_frame(uint8_t head, uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len, uint32_t crc)
+// The header and payload from `head` on; returns the index of the CRC's first byte.
+inline uint8_t put_body(uint8_t head, uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len)
 {
     fw_tx_buf[head++] = TSA_FRAME_SYNC0;
     fw_tx_buf[head++] = TSA_FRAME_SYNC1;
     fw_tx_buf[head++] = len;
     fw_tx_buf[head++] = seq;
     fw_tx_buf[head++] = type;
-    head = copy_in(head, payload, len);
+    return copy_in(head, payload, len);
+}
+
+inline void put_crc(uint8_t head, uint32_t crc)
+{
     static_assert(TSA_FRAME_CRC_BYTES == 4, "CRC-32, least significant byte first");
     fw_tx_buf[head++] = (uint8_t)crc;  // byte by byte: the ring index wraps
     fw_tx_buf[head++] = (uint8_t)(crc >> 8);
     fw_tx_buf[head++] = (uint8_t)(crc >> 16);
     fw_tx_buf[head] = (uint8_t)(crc >> 24);
+}
+
+inline void put_frame(uint8_t head, uint8_t seq, uint8_t type, const uint8_t *payload, uint8_t len, uint32_t crc)
+{
+    put_crc(put_body(head, seq, type, payload, len), crc);
 }
 }  // namespace
 
@@ -342,7 +352,19 @@ bool write_unsolicited(uint8_t type, const uint8_t *payload, uint8_t len, uint16
     if (!ok) {
         return false;
     }
-    put_frame(head, seq, type, payload, len, frame_crc(seq, type, payload, len));
+    uint8_t crc_at = put_body(head, seq, type, payload, len);
+    // The only writer: the line may start on the header and payload while the CRC is computed
+    // (~25 cycles a byte, where the line takes 160 a byte at 1 Mbaud: the CRC's bytes are there
+    // long before it needs them; should it get there first, the UDRE ISR stops at fw_tx_head and
+    // commit() restarts it). The tick's telemetry frame leaves earlier, less of it in the next tick.
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        if (tx_writers == 1) {
+            fw_tx_head = crc_at;
+            UCSR0B |= _BV(UDRIE0);
+        }
+    }
+    put_crc(crc_at, frame_crc(seq, type, payload, len));
     commit();
     return true;
 }
