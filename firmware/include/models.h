@@ -68,20 +68,20 @@ void stream_desired_locked(uint8_t c, uint8_t space, float value, int32_t hold_c
 void tick_feed(bool feed_due, bool telemetry_off, int32_t position_counts, float inv_cpr);
 // Per channel: true and *target (counts) when the channel is model-driven; flags go to *faults.
 #if TSA_FW_MODELS
-// The channels the Preisach and the TCS model are bound to (TSA_NO_FIELD: none; written in
-// atomic blocks): the tick calls into models.cpp only for those.
-extern uint8_t bound_channel[2];
+// Bit c: the Preisach or the TCS model is bound to channel c (written in atomic blocks): the
+// tick calls into models.cpp only for those channels.
+extern uint8_t bound_mask;
 bool tick_target_bound(uint8_t c, float cpr, int32_t *target, uint16_t *faults);
 inline bool tick_target(uint8_t c, float cpr, int32_t *target, uint16_t *faults)
 {
-    return (c == bound_channel[0] || c == bound_channel[1]) && tick_target_bound(c, cpr, target, faults);
+    return (bound_mask & (1u << c)) && tick_target_bound(c, cpr, target, faults);
 }
 void forget_bound_locked(uint8_t c);
 // Forget the desired value (the channel holds its counts setpoint): clear faults, zero, stop,
 // a streamed turns row (each row in the tick: a call only for a bound channel).
 inline void forget_locked(uint8_t c)
 {
-    if (c == bound_channel[0] || c == bound_channel[1]) {
+    if (bound_mask & (1u << c)) {
         forget_bound_locked(c);
     }
 }

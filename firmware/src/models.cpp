@@ -101,16 +101,30 @@ uint8_t space[TSA_NUM_CHANNELS];
 
 namespace models {
 
-uint8_t bound_channel[2] = {TSA_NO_FIELD, TSA_NO_FIELD};
+uint8_t bound_mask;
+
+namespace {
+// The channels the two models are bound to: hyst.channel and tcs.channel, as a mask for the tick.
+void bind_locked(uint8_t hyst_channel, uint8_t tcs_channel)
+{
+    hyst.channel = hyst_channel;
+    tcs.channel = tcs_channel;
+    uint8_t mask = 0;
+    if (hyst_channel < TSA_NUM_CHANNELS) {
+        mask |= (uint8_t)(1u << hyst_channel);
+    }
+    if (tcs_channel < TSA_NUM_CHANNELS) {
+        mask |= (uint8_t)(1u << tcs_channel);
+    }
+    bound_mask = mask;
+}
+}  // namespace
 
 void init()
 {
     memset(&hyst, 0, sizeof(hyst));
     memset(&tcs, 0, sizeof(tcs));
-    hyst.channel = TSA_NO_FIELD;
-    tcs.channel = TSA_NO_FIELD;
-    bound_channel[0] = TSA_NO_FIELD;
-    bound_channel[1] = TSA_NO_FIELD;
+    bind_locked(TSA_NO_FIELD, TSA_NO_FIELD);
     release_staging();
 }
 
@@ -171,8 +185,7 @@ static tsa_status_t commit_preisach(uint8_t channel, uint16_t size, uint8_t *che
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         // A new model gives the old desired output a new meaning: the channel holds until told.
-        hyst.channel = channel;
-        models::bound_channel[0] = channel;
+        bind_locked(channel, tcs.channel);
         hyst.has_desired = 0;
         hyst.new_desired = 0;
         hyst.pending_feed = 1;  // the fresh state takes the measured input at the next tick
@@ -215,8 +228,7 @@ static tsa_status_t commit_tcs(uint8_t channel, uint16_t size, uint8_t *check)
     }
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
-        tcs.channel = channel;
-        models::bound_channel[1] = channel;
+        bind_locked(hyst.channel, channel);
         tcs.has_desired = 0;
         tcs.hint = 0;
         tcs.units_valid = 0;
