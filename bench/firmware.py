@@ -28,6 +28,7 @@ FLASH_BYTES = 262144
 CPR = 2500
 MODEL_STREAM_TICKS_US = (16000, 8000)  # the experiments' tick on the simulated board, the default
 EDGE_RATES = [5_000, 10_000, 20_000, 30_000, 40_000, 50_000, 60_000, 80_000]
+SENSOR_ADC0, SENSOR_ADS1115, SENSOR_IMU = 0x01, 0x02, 0x04  # sensors_enabled bits
 
 
 def _link(board: SimulatedBoard) -> SyncClient:
@@ -274,10 +275,12 @@ def _model_stream_figures(elf: Path) -> list[dict]:
     return out
 
 
-def _bend_stream_figures(elf: Path) -> list[dict]:
+def _bend_stream_figures(elf: Path, imu: bool = False) -> list[dict]:
     """Tick cycles while the arm's three channels stream in the bending space at a 1 ms tick
     (each row turned into turns by the device's inverse in the main loop when it arrives; the tick
-    plays turns rows), telemetry every 10th tick, a host streaming as fast as acknowledged."""
+    plays turns rows), telemetry every 10th tick, a host streaming as fast as acknowledged; with
+    ``imu`` the BNO080 on as well (ADC0, ADS1115 and IMU: its reads' TWI interrupts nest in the
+    tick), the figures named ``..._bend_stream_imu_1khz``."""
     import numpy as np
 
     from tsactl.device.board import Board
@@ -286,7 +289,9 @@ def _bend_stream_figures(elf: Path) -> list[dict]:
 
     with SimulatedBoard(elf=elf, channel_plants=ARM_PLANTS) as board:
         with Board.connect(board.url, reply_timeout_s=5.0) as dev:
-            dev.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 10, "tick_period_us": 1000})
+            sensors = {"sensors_enabled": SENSOR_ADC0 | SENSOR_ADS1115 | SENSOR_IMU} if imu else {}
+            dev.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 10, "tick_period_us": 1000,
+                                      **sensors})
             dev.set_telemetry(10)
             dev.set_bend_space()
             t = np.arange(0.0, 3.0, 0.001)
@@ -296,12 +301,13 @@ def _bend_stream_figures(elf: Path) -> list[dict]:
             res = dev.stream(Trajectory(t, rows, (1, 2, 3), "bend_rad", "hold"), wall_timeout_s=120.0)
             d = dev.diag()
     mean = d["tick_cycles_sum"] / max(1, d["tick_count"])
+    tag = "bend_stream_imu_1khz" if imu else "bend_stream_1khz"
     return [
-        {"name": "fw_tick_cycles_mean_bend_stream_1khz", "value": mean, "unit": "cycles"},
-        {"name": "fw_tick_cycles_max_bend_stream_1khz", "value": d["tick_cycles_max"], "unit": "cycles"},
-        {"name": "fw_tick_load_max_bend_stream_1khz", "value": 100.0 * d["tick_cycles_max"] / 16000.0, "unit": "%"},
-        {"name": "fw_tick_overruns_bend_stream_1khz", "value": d["tick_overruns"], "unit": "ticks"},
-        {"name": "fw_stream_underruns_bend_stream_1khz", "value": res.underruns, "unit": "ticks"},
+        {"name": f"fw_tick_cycles_mean_{tag}", "value": mean, "unit": "cycles"},
+        {"name": f"fw_tick_cycles_max_{tag}", "value": d["tick_cycles_max"], "unit": "cycles"},
+        {"name": f"fw_tick_load_max_{tag}", "value": 100.0 * d["tick_cycles_max"] / 16000.0, "unit": "%"},
+        {"name": f"fw_tick_overruns_{tag}", "value": d["tick_overruns"], "unit": "ticks"},
+        {"name": f"fw_stream_underruns_{tag}", "value": res.underruns, "unit": "ticks"},
     ]
 
 
@@ -318,6 +324,7 @@ def run() -> list[dict]:
     out += _model_figures(elf)
     out += _model_stream_figures(elf)
     out += _bend_stream_figures(elf)
+    out += _bend_stream_figures(elf, imu=True)
     out += _edge_sweep(elf)
     return out
 
@@ -336,6 +343,6 @@ FIGURES: tuple[str, ...] = (
         "fw_tick_cycles_mean_model_streams", "fw_tick_cycles_max_model_streams", "fw_tick_load_max_model_streams",
         "fw_tick_overruns_model_streams", "fw_stream_underruns_model_streams")),
     "fw_encoder_max_lossless_edge_rate_4ch", "fw_encoder_first_loss_edge_rate_4ch",
-    "fw_tick_cycles_mean_bend_stream_1khz", "fw_tick_cycles_max_bend_stream_1khz", "fw_tick_load_max_bend_stream_1khz",
-    "fw_tick_overruns_bend_stream_1khz", "fw_stream_underruns_bend_stream_1khz",
+    *(f"{name}_{tag}" for tag in ("bend_stream_1khz", "bend_stream_imu_1khz") for name in (
+        "fw_tick_cycles_mean", "fw_tick_cycles_max", "fw_tick_load_max", "fw_tick_overruns", "fw_stream_underruns")),
 )
