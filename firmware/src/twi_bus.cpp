@@ -63,11 +63,14 @@ void twi::step(uint8_t status)
 // One interrupt per bus event (9 bit times apart: 22.5 us at 400 kHz, up to 44 in a 1 ms tick
 // while the IMU reads), most of them nested in the control tick, so the ISR is hand-written: the
 // per-byte cases (START or repeated START -> SLA; SLA+W or data ACKed -> the next byte; SLA+R
-// ACKed; byte received with ACK) save SREG, r24, r25, r30 and r31 only. The rest (the last byte
-// written or read, every error status) saves the other call-clobbered registers and RAMPZ and
-// calls step(), which finishes the transaction and calls the client's done(). Labels: 8 START,
-// 28 SLA+W / data ACKed, 40 SLA+R ACKed, 50 byte received, 9 TWCR written, 0 return, 1 step().
-// A received byte is stored at data_i < data_len: the previous step ACKed it only then.
+// ACKed; byte received with ACK) save SREG, r24, r25, r30 and r31 only: 50-72 cycles CALL to
+// RETI, the compiler's 104-122. The rest (the last byte written or read, every error status)
+// saves the other call-clobbered registers and RAMPZ and calls step(), which finishes the
+// transaction and calls the client's done(): 146-166 cycles with a short done(), the compiler's
+// 127-145. tests/test_fw_twi_isr.py: the ISR and step() equal to the datasheet's state machine on
+// every status path. Labels: 8 START, 28 SLA+W / data ACKed, 40 SLA+R ACKed, 50 byte received,
+// 9 TWCR written, 0 return, 1 step(). A received byte is stored at data_i < data_len: the
+// previous step ACKed it only then.
 ISR(TWI_vect, ISR_NAKED)
 {
     asm volatile(
