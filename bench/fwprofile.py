@@ -40,8 +40,8 @@ CATEGORIES: list[tuple[str, tuple[str, ...]]] = [
     ("TWI ISR", ("__vector_39",)),
     ("CRC", ("tsa_crc32", "tsa_crc16")),
     ("TX ring copy (uart::write*, put_frame)", (
-        "uart::write_frame", "uart::write_unsolicited", "uart::put_frame", "copy_in", "reserve_locked", "frame_crc",
-        "uart::commit", "uart::tx_free", "uart::tx_empty")),
+        "uart::write_frame", "uart::write_unsolicited", "put_frame", "put_body", "put_crc", "uart::copy_in",
+        "reserve_locked", "frame_crc", "uart::commit", "uart::tx_free", "uart::tx_empty")),
     ("stream parse (frame decoder)", ("tsa_frame_decoder_*",)),
     ("stream command (cmd_stream, to_turns, stream_push)", (
         "commands::cmd_stream_setpoints", "commands::cmd_stream_counts", "commands::cmd_stream_bend",
