@@ -26,13 +26,16 @@ PERIOD_CYCLES = 16000  # the 1 kHz tick
 SAMPLE_PERIOD = 37     # cycles between samples (prime)
 TICK_ISR = "__vector_17"
 
+#: The telemetry frame: built and queued by the tick interrupt after the tick's timing, so in the
+#: windows (they run on to the ISR's exit) but not in the firmware's tick figure.
+TELEMETRY_PART = "telemetry frame (every 10th tick; after the tick's timing)"
+
 #: (part, functions), the innermost frame that matches decides (names as bench.fwprofile's)
 PARTS: list[tuple[str, tuple[str, ...]]] = [
     ("encoder ISR (nested)", ("__vector_9",)),
     ("UART ISRs (nested)", ("__vector_25", "__vector_26")),
     ("TWI ISR (nested)", ("__vector_39",)),
-    ("telemetry frame (every 10th tick, after the tick's timing)", ("build_telemetry", "control::internal::send_telemetry",
-                                                                     "tsa_crc32", "uart::*")),
+    (TELEMETRY_PART, ("build_telemetry", "control::internal::send_telemetry", "tsa_crc32", "uart::*")),
     ("control law (control_channel, P term, outputs)", ("control_channel", "q16_mul_round", "output", "motor::*",
                                                          "adaptive::tick", "models::tick_target")),
     ("sensors, heater, model feed", ("sensors::*", "adc_inputs", "heater::*", "models::*", "current::*", "twi::*",
@@ -128,6 +131,11 @@ def tick_parts(elf: Path, samples: np.ndarray, c0: float, c1: float) -> dict[str
     return {name: n * per_sample for name, n in parts.most_common()}
 
 
+def tick_sum(parts: dict[str, float]) -> float:
+    """The parts the firmware's tick figure holds: all but the telemetry frame."""
+    return sum(v for name, v in parts.items() if name != TELEMETRY_PART)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.hold_profile")
     parser.add_argument("--elf", type=Path, default=project_root() / "build" / "firmware-prof" / "tsa_firmware.elf",
@@ -143,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  (this ELF has no {', '.join(gone)}: not counted for {name!r})")
     for name, cycles in parts.items():
         print(f"  {name:<50} {cycles:8.0f} cycles/tick")
-    print(f"  {'sum (the windows run on to the ISR exit)':<50} {sum(parts.values()):8.0f}")
+    print(f"  {'sum but the telemetry frame (the tick figure)':<50} {tick_sum(parts):8.0f}")
     return 0
 
 

@@ -1,6 +1,7 @@
 """bench.hold_profile's parts name functions of the firmware as it is (a renamed function would
 move its cycles to another part unnoticed), and on the simulated board the tick windows it cuts
-hold the tick's cycles: their sum is the firmware's own tick mean to within the ISR's exit."""
+hold the tick's cycles: their sum but the telemetry frame (queued after the tick's timing) is the
+firmware's own tick mean to within the ISR's exit."""
 
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ def test_the_parts_add_up_to_the_measured_tick(prof_elf: Path) -> None:
     diag, samples, c0, c1 = hold_profile.measure(prof_elf, seconds=0.2)
     parts = hold_profile.tick_parts(prof_elf, samples, c0, c1)
     mean = diag["tick_cycles_sum"] / diag["tick_count"]
-    total = sum(parts.values())
+    total = hold_profile.tick_sum(parts)
+    assert parts[hold_profile.TELEMETRY_PART] > 0  # in the windows, out of the figure
     assert mean <= total <= 1.15 * mean + 100, (mean, parts)
     assert parts["control law (control_channel, P term, outputs)"] > 0.3 * mean
     assert parts.get("other (the window's edges)", 0.0) < 0.05 * mean
