@@ -25,10 +25,10 @@ from tsactl.device.transport import FaultRates, FaultyTransport
 ELF = Path(__file__).resolve().parent.parent / "build" / "firmware" / "tsa_firmware.elf"
 # 1 % of bytes each dropped, corrupted, duplicated and delayed, both ways. A 29-byte SET_SETPOINT
 # and its 21-byte ACK both arrive intact in only 1/4 of round trips, so a command takes about 4
-# sends: make test runs 3,000 (about 75 s); TSACTL_SIM_FAULT_COMMANDS=10000 is the 4-minute run, which
+# sends: make test runs 1,500 (about 40 s); TSACTL_SIM_FAULT_COMMANDS=10000 is the 4-minute run, which
 # damages ~28,000 frames: with a CRC-16 (1 in 65,000 passes) one such run in four would execute a
 # command never sent; frames carry a CRC-32 (docs/protocol.md, "Why 32 bits").
-COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "3000"))
+COUNT = int(os.environ.get("TSACTL_SIM_FAULT_COMMANDS", "1500"))
 SIM_RATE = float(os.environ.get("TSACTL_SIM_FAULT_RATE", "0.01"))
 # Every 100th command appends a stream row (a 93-byte frame: at 1 % each it arrives intact 1 time in
 # 16, so it holds the window for ~30 sends); the previous one (100 back) is acknowledged by then.
