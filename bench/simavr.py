@@ -38,6 +38,19 @@ def build_avr_program(source: str, shared_sources: list[str], elf: Path) -> Path
     return elf
 
 
+def build_firmware_program(elf: Path, *sources: str) -> Path:
+    """Builds a C++ test program for the ATmega2560 (``sources``: paths from the project root, e.g.
+    tests/c/avr_*.cpp and the firmware file it tests) with the firmware's C++ flags, the ones
+    platformio.ini defines (scripts/pio_flags.py)."""
+    import shlex  # noqa: PLC0415
+
+    need("avr-g++")
+    elf.parent.mkdir(parents=True, exist_ok=True)
+    flags = run_tool(["python3", "scripts/pio_flags.py", "cxxflags"])
+    run_tool(["avr-g++", *shlex.split(flags), *sources, "-o", str(elf)])
+    return elf
+
+
 def build_cycle_runner() -> Path:
     """Builds the libsimavr cycle counter bench/c/simavr_cycles.c."""
     need("gcc", "pkg-config")

@@ -8,14 +8,12 @@ ISR's cost per edge against the compiler's version it replaces (131 cycles CALL 
 
 from __future__ import annotations
 
-import shlex
 import struct
-import subprocess
 from pathlib import Path
 
 import pytest
 
-from bench.simavr import need, run_in_simavr
+from bench.simavr import build_firmware_program, run_in_simavr
 
 ROOT = Path(__file__).resolve().parent.parent
 PAIRS = 256 * 256
@@ -61,12 +59,7 @@ def _model() -> tuple[list[int], list[int]]:
 
 @pytest.fixture(scope="module")
 def isr_run(tmp_path_factory: pytest.TempPathFactory):
-    need("avr-g++")
-    flags = subprocess.run(["python3", "scripts/pio_flags.py", "cxxflags"], cwd=ROOT, check=True, capture_output=True,
-                           text=True).stdout
-    elf = tmp_path_factory.mktemp("encoder_isr") / "avr_encoder_isr.elf"
-    subprocess.run(["avr-g++", *shlex.split(flags), "tests/c/avr_encoder_isr.cpp", "firmware/src/encoder.cpp", "-o",
-                    str(elf)], cwd=ROOT, check=True, capture_output=True, text=True)
+    elf = build_firmware_program(tmp_path_factory.mktemp("encoder_isr") / "avr_encoder_isr.elf", "tests/c/avr_encoder_isr.cpp", "firmware/src/encoder.cpp")
     return run_in_simavr(elf)
 
 

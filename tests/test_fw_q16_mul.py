@@ -6,27 +6,18 @@ Python's integer arithmetic, and the cost against the library call it replaces."
 
 from __future__ import annotations
 
-import shlex
 import struct
-import subprocess
-from pathlib import Path
 
 import pytest
 
-from bench.simavr import need, run_in_simavr
+from bench.simavr import build_firmware_program, run_in_simavr
 
-ROOT = Path(__file__).resolve().parent.parent
 CASE = struct.Struct("<iHi")
 
 
 @pytest.fixture(scope="module")
 def q16_run(tmp_path_factory: pytest.TempPathFactory):
-    need("avr-g++")
-    flags = subprocess.run(["python3", "scripts/pio_flags.py", "cxxflags"], cwd=ROOT, check=True, capture_output=True,
-                           text=True).stdout
-    elf = tmp_path_factory.mktemp("q16_mul") / "avr_q16_mul.elf"
-    subprocess.run(["avr-g++", *shlex.split(flags), "tests/c/avr_q16_mul.cpp", "-o", str(elf)], cwd=ROOT, check=True,
-                   capture_output=True, text=True)
+    elf = build_firmware_program(tmp_path_factory.mktemp("q16_mul") / "avr_q16_mul.elf", "tests/c/avr_q16_mul.cpp")
     return run_in_simavr(elf)
 
 

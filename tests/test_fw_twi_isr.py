@@ -11,15 +11,11 @@ cycles CALL to RETI on the same events)."""
 
 from __future__ import annotations
 
-import shlex
-import subprocess
-from pathlib import Path
 
 import pytest
 
-from bench.simavr import need, run_in_simavr
+from bench.simavr import build_firmware_program, run_in_simavr
 
-ROOT = Path(__file__).resolve().parent.parent
 GPIOR1, TWDR, TWCR = 0x4A, 0xBB, 0xBC  # data addresses in the runner's TWI record
 TWINT, TWEA, TWSTA, TWSTO, TWEN, TWIE = 0x80, 0x40, 0x20, 0x10, 0x04, 0x01
 START, NEXT, NEXT_ACK, STOP = TWINT | TWSTA | TWEN | TWIE, TWINT | TWEN | TWIE, TWINT | TWEA | TWEN | TWIE, \
@@ -92,12 +88,7 @@ def _model(address: int, read: bool, length: int, offset: int, events: list[Even
 
 @pytest.fixture(scope="module")
 def isr_run(tmp_path_factory: pytest.TempPathFactory):
-    need("avr-g++")
-    flags = subprocess.run(["python3", "scripts/pio_flags.py", "cxxflags"], cwd=ROOT, check=True, capture_output=True,
-                           text=True).stdout
-    elf = tmp_path_factory.mktemp("twi_isr") / "avr_twi_isr.elf"
-    subprocess.run(["avr-g++", *shlex.split(flags), "tests/c/avr_twi_isr.cpp", "firmware/src/twi_bus.cpp", "-o",
-                    str(elf)], cwd=ROOT, check=True, capture_output=True, text=True)
+    elf = build_firmware_program(tmp_path_factory.mktemp("twi_isr") / "avr_twi_isr.elf", "tests/c/avr_twi_isr.cpp", "firmware/src/twi_bus.cpp")
     return run_in_simavr(elf)
 
 

@@ -4,6 +4,8 @@
 #include <avr/io.h>
 #include <util/atomic.h>
 
+#include "isr_asm.h"
+
 namespace {
 
 volatile uint8_t bus_busy;  // a transaction is in flight (the ISR owns the variables below)
@@ -74,12 +76,7 @@ void twi::step(uint8_t status)
 ISR(TWI_vect, ISR_NAKED)
 {
     asm volatile(
-        "push r24\n\t"
-        "in r24, __SREG__\n\t"
-        "push r24\n\t"
-        "push r25\n\t"
-        "push r30\n\t"
-        "push r31\n\t"
+        FW_ISR_SAVE_R24_R25_Z
         "lds r24, %[twsr]\n\t"
         "andi r24, 0xF8\n\t"  // the status (step's argument on the way to 1)
         "cpi r24, 0x50\n\t"   // the most frequent first: a read's bytes
@@ -140,13 +137,7 @@ ISR(TWI_vect, ISR_NAKED)
         "9:\n\t"
         "sts %[twcr], r24\n"
         "0:\n\t"
-        "pop r31\n\t"
-        "pop r30\n\t"
-        "pop r25\n\t"
-        "pop r24\n\t"
-        "out __SREG__, r24\n\t"
-        "pop r24\n\t"
-        "reti\n"
+        FW_ISR_RESTORE_R24_R25_Z_RETI
         "1:\n\t"  // step(status) with the rest of the call-clobbered registers saved
         "push r0\n\t"
         "push r1\n\t"

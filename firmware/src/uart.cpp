@@ -6,6 +6,7 @@
 #include <util/atomic.h>
 
 #include "config.h"
+#include "isr_asm.h"
 #include "wake.h"
 
 extern "C" {
@@ -50,12 +51,7 @@ static_assert(FW_RX_RING_BYTES == 512u, "the RX ISR's index mask is 0x1FF");
 ISR(USART0_RX_vect, ISR_NAKED)
 {
     asm volatile(
-        "push r24\n\t"
-        "in r24, __SREG__\n\t"
-        "push r24\n\t"
-        "push r25\n\t"
-        "push r30\n\t"
-        "push r31\n\t"
+        FW_ISR_SAVE_R24_R25_Z
         "lds r24, %[ucsra]\n\t"
         "lds r25, %[udr]\n\t"
         "sbrc r24, %[dor]\n\t"
@@ -101,13 +97,7 @@ ISR(USART0_RX_vect, ISR_NAKED)
         "sts %[lost]+1, r31\n\t"
         "sts %[lost], r30\n"
         "4:\n\t"
-        "pop r31\n\t"
-        "pop r30\n\t"
-        "pop r25\n\t"
-        "pop r24\n\t"
-        "out __SREG__, r24\n\t"
-        "pop r24\n\t"
-        "reti\n\t"
+        FW_ISR_RESTORE_R24_R25_Z_RETI
         :
         : [ucsra] "n"(_SFR_MEM_ADDR(UCSR0A)), [udr] "n"(_SFR_MEM_ADDR(UDR0)), [dor] "n"(DOR0),
           [lost] "i"(&rx_lost), [head] "i"(&rx_head), [tail] "i"(&rx_tail), [buf] "i"(rx_buf),
