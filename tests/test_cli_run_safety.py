@@ -344,3 +344,57 @@ def test_flush_empties_the_ring_a_dead_host_left(sim, tmp_path):
         assert status(sim.url)["status"]["stream_rows"] == 0
     finally:
         assert tsactl("params", "defaults", "--port", sim.url).returncode == 0
+
+
+def _interrupt_run(url: str, csv: Path, log: Path, rows: int) -> tuple[str, str]:
+    """`tsactl run CSV` until its log holds ``rows`` rows, then Ctrl-C (SIGINT): exit 130."""
+    env = {**os.environ, "TSACTL_PORT": url}
+    proc = subprocess.Popen([*TSACTL, "run", str(csv), "--interpolate", "linear", "--log", str(log), "--no-plot", "-q"],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (not log.exists() or len(log.read_text().splitlines()) < rows):
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = _finish(proc)
+    assert proc.returncode == 130, err
+    assert "interrupted: channels hold" in out
+    return out, err
+
+
+def test_ctrl_c_holds_a_voltage_or_bending_run_where_it_is(tmp_path):
+    """Ctrl-C in a run of the voltage space stops the motor where it is (it does not drive on at
+    the last volts sent ahead of the stop), and in the arm's bending space the motors hold where
+    they are (they do not move on to a row sent ahead of the stop): with the lease off, nothing
+    else would stop them."""
+    with SimulatedBoard(elf=ELF, truth=False) as board:
+        env = {**os.environ, "TSACTL_PORT": board.url}
+
+        def call(*args: str) -> None:
+            r = subprocess.run([*TSACTL, *args], capture_output=True, text=True, timeout=60, cwd=ROOT, env=env)
+            assert r.returncode == 0, r.stderr
+
+        def turns(key: str) -> np.ndarray:
+            return np.asarray(status(board.url)["status"][key])
+
+        call("params", "set", "lease_timeout_ms=0")
+        call("params", "set", "--channel", "4", "setpoint_space=6")
+        volts = tmp_path / "volts.csv"
+        volts.write_text("time_s,ch4_volts\n0,3.0\n20,3.0\n")  # 3 V: ~1.6 rev/s at the default plant
+        _interrupt_run(board.url, volts, tmp_path / "volts_log.csv", 100)
+        stopped = turns("measured_turns")[3]
+        board.wait_sim_time(1.0)
+        assert abs(turns("measured_turns")[3] - stopped) < 0.05, "the motor drove on after Ctrl-C"
+        assert abs(turns("setpoint_turns")[3] - stopped) < 0.05  # it holds where it was stopped
+
+        for ch in ("1", "2", "3"):
+            call("params", "set", "--channel", ch, "setpoint_space=5")
+        bend = tmp_path / "bend.csv"
+        bend.write_text("time_s,bend_deg,direction_deg\n0,0,90\n20,55,90\n")  # TSA 1 (at 90 deg) twists
+        _interrupt_run(board.url, bend, tmp_path / "bend_log.csv", 250)
+        held, at_stop = turns("setpoint_turns")[:3], turns("measured_turns")[:3]
+        board.wait_sim_time(1.0)
+        assert held[0] > 1.0  # the arm was bending
+        np.testing.assert_allclose(turns("setpoint_turns")[:3], held)  # no row after the stop
+        np.testing.assert_allclose(held, at_stop, atol=0.05)  # held where the motors were
+        np.testing.assert_allclose(turns("measured_turns")[:3], at_stop, atol=0.05)

@@ -601,8 +601,8 @@ class Board:
 
         Keeps the ring topped up without ever overfilling it (so no row is refused), then waits
         for it to drain and holds the final setpoint. ``stop`` set (e.g. on Ctrl-C) ends early:
-        the device's ring is flushed and the channels hold where they are (turns; a model-space
-        channel its last streamed value). An exception on the host flushes too, then propagates;
+        the device's ring is flushed and the channels hold where they are, in turns, whatever their
+        space (``final_setpoints``: those turns). An exception on the host flushes too, then propagates;
         a device reset (DeviceReset) or a dead link (LinkTimeout, LinkClosed) propagates at once
         (the device's lease expiry empties its ring). A channel with an e-stop, a limit or a stall
         latched refuses the stream (FaultsLatched; prepare_to_move).
@@ -747,15 +747,12 @@ class Board:
         reordered = refused
         final = {ch: float(full[min(sent, n) - 1, channel_index(ch)]) for ch in traj.channels} if sent else {}
         if interrupted:
-            self.flush()  # the queued rows go: the streaming channels hold where they are
+            # The queued rows go and every streaming channel holds where it is, in turns, whatever
+            # its space: a model, bending or voltage channel forgets its value (no row sent ahead of
+            # the stop is held: a voltage channel would drive on, a bending one move on).
+            self.flush()
             last = self.status()
-            # status reports the held setpoint in turns; a model-space channel holds its last streamed value
-            final = {ch: float(last["setpoint_turns"][channel_index(ch)]) for ch in traj.channels
-                     if self._space(ch) == "motor_rev"}
-            model_space = {ch: float(full[max(0, sent - 1), channel_index(ch)]) for ch in traj.channels if ch not in final}
-            if model_space:
-                self.hold(model_space)
-            final.update(model_space)
+            final = {ch: float(last["setpoint_turns"][channel_index(ch)]) for ch in traj.channels}
             return StreamResult(sent, commands, time.monotonic() - t0, 0, 0, True, None, final,
                                 self.stream_first_tick, reordered=reordered)
         st = self.status()
