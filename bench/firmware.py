@@ -266,9 +266,8 @@ def _model_stream_figures(elf: Path) -> list[dict]:
         out += [
             {"name": f"fw_tick_cycles_mean_model_streams_{tag}", "value": mean, "unit": "cycles"},
             {"name": f"fw_tick_cycles_max_model_streams_{tag}", "value": d["tick_cycles_max"], "unit": "cycles"},
-            # the period from the tick (DIAG's uint16 tick_period_cycles cannot hold 16 ms = 256k cycles)
-            {"name": f"fw_tick_load_max_model_streams_{tag}", "value": 100.0 * d["tick_cycles_max"] / (tick_us * 16.0),
-             "unit": "%"},
+            {"name": f"fw_tick_load_max_model_streams_{tag}",
+             "value": 100.0 * d["tick_cycles_max"] / d["tick_period_cycles"], "unit": "%"},
             {"name": f"fw_tick_overruns_model_streams_{tag}", "value": d["tick_overruns"], "unit": "ticks"},
             {"name": f"fw_stream_underruns_model_streams_{tag}", "value": res.underruns, "unit": "ticks"},
         ]

@@ -147,10 +147,16 @@ def test_mrac_discrete_form_tracks_a_step_and_a_sine_on_the_board() -> None:
         sim.wait_sim_time(2.0)
         t, x = _true_length(sim, t0 + 1.5, t0 + 2.0)
         assert t.size and np.max(np.abs(x - 0.179)) < 2e-4, np.max(np.abs(x - 0.179))
+        b.diag()  # a new measurement window
         res = run_one(b, sim, RIG, "MRAC", 4.0, name="sine")
+        diag = b.diag()
         assert res.true_err_mean_m < 3e-4, res.true_err_mean_m
         assert res.err_mean_m < 3e-4  # the device's own figure (length sensor)
-        assert res.cycles_max < RIG.tick_period_us * 16 * 0.9  # the tick holds its 8 ms period
+        # the tick holds its 8 ms period: no period lost, the longest whole tick (the MRAC part,
+        # about 107,000-115,000 cycles, and the nested interrupts) shorter than it
+        assert diag["tick_period_cycles"] == RIG.tick_period_us * 16
+        assert diag["tick_overruns"] == 0
+        assert res.cycles_max <= diag["tick_cycles_max"] < diag["tick_period_cycles"], (res.cycles_max, diag)
         b.close()
 
 

@@ -51,7 +51,7 @@ def test_flush_empties_the_ring_and_streaming_channels_hold_where_they_are() -> 
         link = _board_link(board)
         link.call("set_setpoint", value=[0.0, 0.0, 1.5, 0.0], mask=0xF)  # channel 2 holds, 0 and 1 stream
         push_rows(link, ramp(200, 3.0), mask=0x3)
-        link.wait_sim(0.5)
+        link.wait_sim(0.3)
         before = link.status()
         ack = link.call("flush_setpoints")
         link.wait_sim(0.2)
@@ -63,7 +63,9 @@ def test_flush_empties_the_ring_and_streaming_channels_hold_where_they_are() -> 
         link.wait_sim(0.8)
         done = link.status()
         link.close()
-    assert before["stream_rows"] > 100 and before["mode"][:2] == [1, 1]
+    # Rows still queued at the flush, more than the 20 ticks checked below (how many of the 200 have
+    # played by then depends on how long the host took to push them: simulated time runs meanwhile).
+    assert before["stream_rows"] > 40 and before["mode"][:2] == [1, 1]
     assert ack["free_slots"] == 255 and after["stream_free"] == 255 and after["stream_rows"] == 0
     assert after["mode"] == [0, 0, 0, 0] and after["faults"] == [0, 0, 0, 0]
     # Held where it was at the flush: the measured position of the tick before it, give or take the

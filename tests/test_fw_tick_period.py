@@ -34,7 +34,7 @@ def test_ticks_come_every_period_up_to_40_ms(tick_us: int) -> None:
     # each STATUS answers up to ~2 ticks after its request (the main loop, the line): 3 ticks of slack
     assert abs((tick1 - tick0) - expected) <= 3, (tick1 - tick0, expected)
     assert diag["tick_overruns"] == 0
-    assert diag["tick_period_cycles"] == (tick_us * 16) & 0xFFFF  # uint16 in DIAG
+    assert diag["tick_period_cycles"] == tick_us * 16
     assert frames and all(b - a == 1 for a, b in zip(frames[-10:], frames[-9:]))
 
 

@@ -134,7 +134,7 @@ uint32_t tick_count();
 
 struct Timing {
     uint32_t cycles_sum, count;  // since the last take_timing(reset=true)
-    uint16_t cycles_max, period_cycles;
+    uint32_t cycles_max, period_cycles;
     uint32_t overruns;           // ticks lost: two periods ended during one tick (a single late one runs right after)
     uint32_t sleep_cycles;       // main loop asleep (minus tick ISR time) since the last reset
     uint32_t telemetry_dropped;  // since boot
@@ -144,7 +144,7 @@ void take_timing(Timing *out, bool reset);
 // CPU cycles since boot, from the tick counter and timer 1 (8-cycle resolution).
 uint32_t now_cycles();
 void note_sleep(uint32_t cycles);  // main loop: cycles spent asleep (minus tick ISR time)
-bool tick_ran_while_sleeping(uint16_t *cycles);
+bool tick_ran_while_sleeping(uint32_t *cycles);
 void set_sleeping(bool sleeping);  // main loop: about to sleep / woke up
 // Main loop: a pass begins (it feeds the watchdog). The tick counts the ticks between passes
 // (Timing.loop_gap_max): the watchdog's view of the main loop, at the tick's resolution.

@@ -30,6 +30,9 @@ const int16_t NEW_TARGET_CENTIDEG = 50;
 // arm (which TSAs take the slack depends on the direction) and the direction is undefined, so a
 // desired bend below it is left to the open loop and a corrected one is kept at least this long.
 const float STRAIGHT_RAD = (float)(2.0 * M_PI / 180.0);
+// A correction this close to limit_deg is at it: a vector scaled to the limit can come out a
+// few float roundings short of it.
+const float SATURATED_FRACTION = 0.9999f;
 
 tsa_params_bend_t prm;
 float integral[2];        // rad, bend-plane x, y
@@ -181,6 +184,7 @@ void update(int16_t bend, int16_t direction, uint32_t dt_ticks)
     float limit = prm.limit_deg * DEG_TO_RAD;
     float step = prm.ki_per_s * (float)dt_ticks * (float)period_us * 1e-6f;
     float ix = integral[0], iy = integral[1];
+    bool saturated = false;
     if (settled) {
         ix += step * ex;
         iy += step * ey;
@@ -188,12 +192,13 @@ void update(int16_t bend, int16_t direction, uint32_t dt_ticks)
         if (n > limit) {
             ix *= limit / n;
             iy *= limit / n;
+            saturated = true;  // the integral pushes beyond the limit (its length after scaling may round below it)
         }
     }
     float kp = straight ? 0.0f : prm.kp;
     float ux = ix + kp * ex, uy = iy + kp * ey;
     float un = sqrtf(ux * ux + uy * uy);
-    bool saturated = un >= limit;
+    saturated = saturated || un >= limit * SATURATED_FRACTION;
     if (un > limit) {
         ux *= limit / un;
         uy *= limit / un;

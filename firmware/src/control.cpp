@@ -53,8 +53,8 @@ volatile uint8_t in_tick;
 volatile uint8_t tick_late;  // the compare matched again while a tick ran: run it right after
 volatile uint8_t main_sleeping;
 uint32_t t_cycles_sum, t_count, t_overruns;
-uint16_t t_cycles_max;
-uint16_t t_sleep_tick_cycles;
+uint32_t t_cycles_max;
+uint32_t t_sleep_tick_cycles;
 uint8_t t_tick_in_sleep;
 uint32_t sleep_cycles_total;
 volatile uint8_t loop_gap;  // ticks since the main loop's last pass (saturating)
@@ -355,17 +355,18 @@ int32_t to_counts(uint8_t c, float turns)
 
 // Cycles of tick-interrupt work done while the main loop sleeps: idle() takes them out of its
 // sleep time (note_sleep).
-inline void count_in_sleep(uint16_t cycles)
+inline void count_in_sleep(uint32_t cycles)
 {
     if (main_sleeping) {
         t_tick_in_sleep = 1;
-        t_sleep_tick_cycles = (uint16_t)(t_sleep_tick_cycles + cycles);
+        t_sleep_tick_cycles += cycles;
     }
 }
 
-inline uint16_t counts_to_cycles(uint16_t counts)
+// Cycles in 32 bits: a tick of an 8 ms period can take more than 65,535 cycles.
+inline uint32_t counts_to_cycles(uint16_t counts)
 {
-    return count_shift == 3u ? (uint16_t)(counts << 3) : (uint16_t)(counts << 6);  // constant shifts
+    return count_shift == 3u ? (uint32_t)counts << 3 : (uint32_t)counts << 6;  // constant shifts
 }
 
 // One control period: encoders, sensors, models, channels, lease, timing. True: this tick's
@@ -454,7 +455,7 @@ inline bool run_tick(bool catching_up)
 
     // TCNT1 restarted at the compare match: it counts the time since the tick was due.
     uint16_t counts = TCNT1;
-    uint16_t cycles = counts_to_cycles(counts);
+    uint32_t cycles = counts_to_cycles(counts);
     t_cycles_sum += cycles;
     t_count++;
     if (cycles > t_cycles_max) {
@@ -887,7 +888,7 @@ void take_timing(Timing *out, bool reset)
         out->cycles_sum = t_cycles_sum;
         out->count = t_count;
         out->cycles_max = t_cycles_max;
-        out->period_cycles = (uint16_t)((uint32_t)period_counts << count_shift);
+        out->period_cycles = (uint32_t)period_counts << count_shift;
         out->overruns = t_overruns;
         out->sleep_cycles = sleep_cycles_total;
         out->telemetry_dropped = telemetry_dropped;
@@ -924,7 +925,7 @@ void note_sleep(uint32_t cycles)
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { sleep_cycles_total += cycles; }
 }
 
-bool tick_ran_while_sleeping(uint16_t *cycles)
+bool tick_ran_while_sleeping(uint32_t *cycles)
 {
     bool ran;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)

@@ -60,7 +60,7 @@ void idle()
     }
     control::set_sleeping(false);
     uint32_t t1 = control::now_cycles();
-    uint16_t tick_cycles = 0;
+    uint32_t tick_cycles = 0;
     control::tick_ran_while_sleeping(&tick_cycles);
     control::note_sleep((uint32_t)(t1 - t0) - tick_cycles);
 }

@@ -40,7 +40,7 @@ TSA_CHECK_FITS(tsa_msg_telemetry_t);
 _Static_assert(sizeof(tsa_msg_telemetry_t) + sizeof(tsa_msg_telemetry_current_t) <= TSA_FRAME_MAX_PAYLOAD, "telemetry with its current tail fits a frame");
 _Static_assert(sizeof(((tsa_msg_model_chunk_t *)0)->data) == TSA_MODEL_CHUNK_MAX_BYTES, "chunk data");
 _Static_assert(offsetof(tsa_msg_telemetry_t, sensor_adc0_centi) % 2 == 0, "telemetry alignment");
-TSA_CHECK_SIZE(tsa_msg_diag_t, 56);
+TSA_CHECK_SIZE(tsa_msg_diag_t, 60);
 
 TSA_CHECK_FITS(tsa_msg_status_t);
 TSA_CHECK_FITS(tsa_msg_set_params_t);

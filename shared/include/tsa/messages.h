@@ -22,7 +22,7 @@
 extern "C" {
 #endif
 
-#define TSA_PROTOCOL_VERSION 15 /* what changed in each version: docs/protocol.md "Versions" */
+#define TSA_PROTOCOL_VERSION 16 /* what changed in each version: docs/protocol.md "Versions" */
 #define TSA_NUM_CHANNELS 4
 #define TSA_STREAM_MAX_TICKS 5   /* setpoint rows per STREAM_SETPOINTS frame */
 /* The setpoint ring holds 8-byte slots. A row takes one ("narrow": per channel the change in
@@ -546,9 +546,9 @@ typedef struct {
     uint32_t tick_cycles_sum;   /* CPU cycles spent in control ticks since the last GET_DIAG */
     uint32_t tick_count;        /* ticks in that sum */
     uint32_t loop_count;        /* main loop passes since boot */
-    uint16_t tick_cycles_max;   /* longest control tick since the last GET_DIAG */
+    uint32_t tick_cycles_max;   /* longest control tick since the last GET_DIAG */
+    uint32_t tick_period_cycles; /* CPU cycles of one tick period (640,000 at 40 ms) */
     uint16_t stack_free_min;    /* bytes of painted stack never touched (high-water mark) */
-    uint16_t tick_period_cycles;
     uint16_t tick_overruns;     /* ticks lost: a second period ended while a tick still ran (one late tick runs right after) */
     uint32_t encoder_errors[4]; /* impossible quadrature transitions per channel */
     uint16_t ram_static;        /* bytes of .data + .bss */
