@@ -48,6 +48,7 @@ class FakeDevice:
         self.streamed_rows: list[list[float]] = []  # rows in the order the tick consumed them
         self.underruns = 0
         self.tick = 0
+        self._diag_tick = 0  # tick of the last GET_DIAG
         self.streaming = False
         self.hold_values = [0.0] * 4
         #: parameter blocks ("global", "channel") whose SET_PARAMS this double refuses (NAK
@@ -220,6 +221,11 @@ class FakeDevice:
                                                           duplicates=self.duplicates, setpoint_turns=self.hold_values,
                                                           commands_executed=self.commands_executed,
                                                           stale_frames=self.stale_frames))
+            elif name == "get_diag":  # a window of ticks with no CPU behind them; the period from the parameters
+                period_us = int(self.params_global["tick_period_us"])
+                self._reply(f.seq, f.type, "diag", dict(tick=self.tick, tick_count=self.tick - self._diag_tick,
+                                                        tick_period_cycles=period_us * 16, loop_gap_max_ticks=1))
+                self._diag_tick = self.tick
             elif name == "get_params":
                 block = fields["block"]
                 data = (p.pack_params("global", self.params_global) if block == 0

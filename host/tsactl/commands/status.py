@@ -1,4 +1,5 @@
-"""`tsactl status`: the board's identity, link counters, positions, faults and the models it holds."""
+"""`tsactl status`: the board's identity, link counters, positions, faults, the models it holds and
+(on a direct link) its CPU, stack and encoder figures from DIAG."""
 
 from __future__ import annotations
 
@@ -35,6 +36,8 @@ def _text(d: dict) -> str:
     loop = d.get("bend_loop")
     if loop and loop["state"]:
         lines.append(bend_loop_text(loop))
+    if d.get("diag"):
+        lines.extend(diag_text(d["diag"]))
     if any(models.values()):
         lines.append("models are in the device's RAM only: a reset loses them (push again with tsactl model push)")
     return "\n".join(lines)
@@ -49,6 +52,23 @@ def bend_loop_text(loop: dict) -> str:
     ex, ey = (v / 100.0 for v in loop["error_centideg"])
     return (f"IMU loop: {', '.join(bits)}; correction ({cx:.2f}, {cy:.2f}) deg, last error ({ex:.2f}, {ey:.2f}) deg "
             f"(bend-plane x, y), {loop['updates']} reports")
+
+
+def diag_text(diag: dict) -> list[str]:
+    """The device's own measure (DIAG, since the last GET_DIAG or boot): the control tick's cycles
+    against its period, lost periods, the longest main-loop pass, the stack never touched, RAM,
+    the receive ring's peak, dropped telemetry and impossible encoder transitions."""
+    period = max(1, int(diag["tick_period_cycles"]))
+    mean = diag["tick_cycles_sum"] / max(1, diag["tick_count"])
+    worst = int(diag["tick_cycles_max"])
+    errors = ",".join(str(int(e)) for e in diag["encoder_errors"])
+    gap = int(diag["loop_gap_max_ticks"])
+    return [f"device CPU over {diag['tick_count']} ticks: tick mean {mean:,.0f} cycles ({100.0 * mean / period:.1f} % of "
+            f"the {period:,}-cycle period), max {worst:,} ({100.0 * worst / period:.1f} %), {diag['tick_overruns']} "
+            f"periods lost, longest main-loop pass {gap} tick{'' if gap == 1 else 's'}",
+            f"device memory: stack never touched {diag['stack_free_min']} B, static RAM {diag['ram_static']:,} B, "
+            f"receive ring peak {diag['rx_ring_max']} B; telemetry frames dropped {diag['telemetry_dropped']}, "
+            f"encoder errors {errors}"]
 
 
 def model_text(models: list[dict]) -> str:
@@ -76,8 +96,9 @@ def status(as_json: bool, **conn) -> None:
                 "param_source": p.PARAM_SOURCES.get(st["param_source"], "?"),
                 "faults": {ch: fault_names(st["faults"][channel_index(ch)]) for ch in CHANNEL_NUMBERS},
                 "host_link": board.link.stats.as_dict(), "owner": getattr(board, "owner", None)}
-        if hasattr(board, "bend_loop"):  # a direct link (the owner's socket does not forward it)
+        if hasattr(board, "bend_loop"):  # a direct link (the owner's socket does not forward these)
             data["bend_loop"] = board.bend_loop()
+            data["diag"] = board.diag()  # reading DIAG starts the device's next measurement window
         emit(data, as_json, _text)
 
 
