@@ -93,7 +93,6 @@ tsa_status_t stream_push(uint8_t mask, uint8_t rows, const float values[][TSA_NU
 tsa_status_t stream_push_counts(uint8_t mask, uint8_t rows, const int32_t first[TSA_NUM_CHANNELS],
                                 const int16_t change[][TSA_NUM_CHANNELS]);
 uint16_t stream_free();  // free 8-byte slots (a row takes 1 or 2: tsa/messages.h)
-void stream_state(uint16_t *free_slots, uint16_t *rows);  // both at one instant (rows queued)
 // The ring's memory is also the model staging area (models.cpp): an upload and a stream never run
 // at once, and sharing them gives the ring 1 KiB more (255 ms of turns rows at 1 kHz) of cover for
 // a host that stalls. lend_stream_memory: with the ring empty, true and *bytes = the ring's 2 KiB
@@ -124,6 +123,8 @@ struct Snapshot {
     uint8_t mode[TSA_NUM_CHANNELS];
     uint8_t drive[TSA_NUM_CHANNELS];
     uint32_t underruns;
+    uint16_t stream_free;  // ring slots free and rows queued at `tick` (the host counts from it)
+    uint8_t stream_rows;
     uint8_t lease_ok;
 };
 void snapshot(Snapshot *out);

@@ -347,7 +347,8 @@ void cmd_get_status(const Payload &)
     s.mode = mode;
     s.drive = drive;
     s.boot_counter = boot_counter;
-    control::stream_state(&s.stream_free, &s.stream_rows);  // one snapshot: no tick between them
+    s.stream_free = snap.stream_free;  // of snap.tick: a tick since would make it look fresher
+    s.stream_rows = snap.stream_rows;
     s.reset_cause = sysdiag::reset_cause();
     s.param_source = param_source;
     s.eeprom_busy = storage::busy() ? 1 : 0;

@@ -866,6 +866,8 @@ void snapshot(Snapshot *out)
             out->drive[c] = state[c].drive;
         }
         out->underruns = underruns;
+        out->stream_free = (uint16_t)(FW_STREAM_SLOTS - 1u - stream_used());
+        out->stream_rows = stream_rows_queued;
         out->lease_ok = (lease_timeout_us == 0 || lease_elapsed_us <= lease_timeout_us) ? 1 : 0;
     }
     for (uint8_t c = 0; c < TSA_NUM_CHANNELS; ++c) {

@@ -41,15 +41,6 @@ namespace control {
 
 uint16_t stream_free() { return (uint16_t)(FW_STREAM_SLOTS - 1u - stream_used()); }
 
-void stream_state(uint16_t *free_slots, uint16_t *rows)
-{
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
-    {
-        *free_slots = (uint16_t)(FW_STREAM_SLOTS - 1u - stream_used());
-        *rows = stream_rows_queued;
-    }
-}
-
 bool lend_stream_memory(uint8_t **bytes, uint16_t *size)
 {
     // Only the main loop appends, and the tick is done with a row once it moved the tail past
