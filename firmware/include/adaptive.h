@@ -58,6 +58,7 @@ inline uint8_t tick(uint8_t c, int32_t position, int16_t last_duty, int16_t *dut
     return c == bound_channel ? tick_bound(position, last_duty, duty, target_counts) : (uint8_t)TICK_IDLE;
 }
 void forget_bound_locked();
+inline bool none_bound() { return bound_channel == TSA_NO_FIELD; }
 // A turns setpoint, zero, a stop: the channel leaves the adaptive controller (a latched stop stays).
 inline void forget_locked(uint8_t c)
 {
@@ -68,6 +69,7 @@ inline void forget_locked(uint8_t c)
 #else
 inline uint8_t tick(uint8_t, int32_t, int16_t, int16_t *, int32_t *) { return TICK_IDLE; }
 inline void forget_locked(uint8_t) {}
+inline bool none_bound() { return true; }
 #endif
 
 void report(tsa_msg_adaptive_t *out);  // main loop; resets the cycle counters

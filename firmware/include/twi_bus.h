@@ -23,6 +23,15 @@ void init();  // bit rate (idempotent)
 bool start(uint8_t address, bool read, uint8_t *buf, uint8_t len, DoneFn done);
 bool busy();
 
+// The control tick holds the bus's events while it runs its control work (hold_events at its
+// start, release_events after its timing stamp): between two bus events the master keeps SCL
+// low, so a byte done meanwhile waits for the tick's end instead of nesting its interrupt in the
+// tick (the bus runs slower by the tick's share of the time; the devices do not mind a held
+// clock). A transaction started while held (the tick's ADS1115 read) starts with its interrupt
+// held too.
+void hold_events();
+void release_events();
+
 // One bus event of the transaction in flight, in C (status: TWSR's status bits): the state machine
 // the TWI ISR's assembly runs case for case. The ISR calls it for the last byte and the error
 // statuses; tests/c/avr_twi_isr.cpp runs it beside the ISR.

@@ -21,6 +21,7 @@
 #include "q16_mul.h"
 #include "sensors.h"
 #include "tsa/order_key.h"
+#include "twi_bus.h"
 #include "wake.h"
 
 using namespace control::internal;
@@ -476,7 +477,8 @@ inline bool run_tick(bool catching_up)
 }  // namespace
 
 // Timer 1 compare: the control tick. Interrupts are re-enabled at entry (ISR_NOBLOCK) so the
-// encoder and UART ISRs preempt it; in_tick guards against re-entry. A compare match that comes
+// encoder and UART ISRs preempt it (the TWI's wait: twi::hold_events); in_tick guards against
+// re-entry. A compare match that comes
 // while a tick still runs (a burst of received bytes stretched it) is not skipped: that tick
 // runs as soon as the current one ends, so every period plays its row. Only a second match in
 // the same tick is lost (counted: DIAG.tick_overruns).
@@ -499,7 +501,17 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
     bool catching_up = false;
     do {
         tick_late = 0;
-        if (run_tick(catching_up)) {
+        // The bus's events wait for the control work's end (twi_bus.h), but for the adaptive
+        // space's: its tick takes most of the period and needs the ADS1115's reads on time.
+        bool hold_bus = adaptive::none_bound();
+        if (hold_bus) {
+            twi::hold_events();
+        }
+        bool telemetry_due = run_tick(catching_up);
+        if (hold_bus) {
+            twi::release_events();
+        }
+        if (telemetry_due) {
             uint16_t start = TCNT1;
             send_telemetry();
             uint16_t end = TCNT1;  // the counter restarts at a compare match

@@ -9,6 +9,7 @@
 namespace {
 
 volatile uint8_t bus_busy;  // a transaction is in flight (the ISR owns the variables below)
+uint8_t events_held;        // the tick runs: TWIE stays off (hold_events)
 uint8_t sla;                // address byte with R/W bit
 uint8_t *data;
 uint8_t data_len, data_i;
@@ -195,8 +196,40 @@ bool start(uint8_t address, bool read, uint8_t *buf, uint8_t len, DoneFn done)
     data_len = len;
     data_i = 0;
     done_fn = done;
-    TWCR = _BV(TWINT) | _BV(TWSTA) | _BV(TWEN) | _BV(TWIE);
+    TWCR = (uint8_t)(_BV(TWINT) | _BV(TWSTA) | _BV(TWEN) | (events_held ? 0 : _BV(TWIE)));
     return true;
+}
+
+// TWCR rewritten with TWINT 0 (writing 1 would clear the flag: the next bus action) and only
+// while a transaction is in flight: then no STOP is pending (finish() writes the STOP and
+// clears bus_busy in one ISR), so TWSTO is 0 and rewriting cannot send a second STOP. Interrupts
+// off: a TWI ISR between the read and the write would have its TWEA undone.
+void hold_events()
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        events_held = 1;
+        if (bus_busy) {
+            TWCR = (uint8_t)(TWCR & ~(_BV(TWIE) | _BV(TWINT)));
+        }
+    }
+}
+
+// A bus event done while held (TWINT set) is served here, as the ISR would: the real TWI
+// interrupts as soon as TWIE is set again, but simavr 1.6 raises the TWI interrupt only when the
+// event happens, so one that happened with TWIE off would stall the bus there.
+void release_events()
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        events_held = 0;
+        if (bus_busy) {
+            TWCR = (uint8_t)((TWCR & ~_BV(TWINT)) | _BV(TWIE));
+            if (TWCR & _BV(TWINT)) {
+                twi::step((uint8_t)(TWSR & 0xF8u));
+            }
+        }
+    }
 }
 
 bool busy() { return bus_busy != 0; }
