@@ -39,25 +39,30 @@ def status_burst(link: FwLink, n: int) -> list[dict]:
 def test_status_ring_state_is_of_its_tick_while_the_ring_drains() -> None:
     """No row pushed after the first STATUS: one row plays a tick, so stream_rows + tick stays
     the same in every STATUS until the ring is empty (1 ms ticks: each STATUS lands at a
-    different point of its tick)."""
+    different point of its tick). Drains are repeated until STATUS has sampled them 80 times
+    (about 60 a drain; fewer on a slow host)."""
     require_sim()
-    with SimulatedBoard(elf=FW_ELF, truth=False, speed=1.0) as board:  # real time: many samples of the drain
+    drains: list[tuple[list[int], list[int]]] = []
+    with SimulatedBoard(elf=FW_ELF, truth=False, speed=1.0) as board:  # real time: many samples a drain
         link = FwLink(board)
         link.set_params("global", {"lease_timeout_ms": 0, "telemetry_decimation": 0, "tick_period_us": 1000})
         link.call("set_setpoint", value=[0.0] * 4, mask=0xF)
-        push_rows(link, ramp(240, 1.0), mask=0x3)
-        sums, free = [], []
-        drained = False
-        for _ in range(1000):
-            if drained:
-                break
-            for st in status_burst(link, 4):
-                drained = drained or st["stream_rows"] == 0
-                if not drained:
-                    sums.append(st["stream_rows"] + st["tick"])
-                    free.append(st["stream_free"])
+        while len(drains) < 8 and sum(len(d[0]) for d in drains) < 80:
+            push_rows(link, ramp(240, 1.0 + len(drains)), mask=0x3)
+            sums, free = [], []
+            drained = False
+            for _ in range(1000):
+                if drained:
+                    break
+                for st in status_burst(link, 4):
+                    drained = drained or st["stream_rows"] == 0
+                    if not drained:
+                        sums.append(st["stream_rows"] + st["tick"])
+                        free.append(st["stream_free"])
+            assert drained, "the ring never drained"
+            drains.append((sums, free))
         link.close()
-    assert drained, "the ring never drained"
-    assert len(sums) > 40, len(sums)  # STATUS sampled the drain at many points (about 60)
-    assert len(set(sums)) == 1, np.unique(sums, return_counts=True)
-    assert np.all(np.diff(free) >= 0) and free[-1] > free[0]  # and the ring only emptied
+    assert sum(len(sums) for sums, _ in drains) >= 80, [len(sums) for sums, _ in drains]
+    for sums, free in drains:
+        assert len(set(sums)) == 1, np.unique(sums, return_counts=True)
+        assert np.all(np.diff(free) >= 0) and free[-1] > free[0]  # and the ring only emptied
