@@ -33,20 +33,18 @@ def test_status_shows_the_tick_load_against_the_period_and_the_stack_margin() ->
     with SimulatedBoard(elf=FW_ELF) as board:
         first = tsactl("status", "--port", board.url, "--json")
         assert first.returncode == 0, first.stderr
+        second = tsactl("status", "--port", board.url, "--json")
+        assert second.returncode == 0, second.stderr
         text = tsactl("status", "--port", board.url)
         assert text.returncode == 0, text.stderr
-        second = json.loads(tsactl("status", "--port", board.url, "--json").stdout)
-    st0 = json.loads(first.stdout)
-    diag = second["diag"]
-    assert diag["tick_period_cycles"] == period_cycles == 128_000
+    d1, diag = json.loads(first.stdout)["diag"], json.loads(second.stdout)["diag"]
+    assert d1["tick_period_cycles"] == diag["tick_period_cycles"] == period_cycles == 128_000
     assert diag["tick_overruns"] == 0 and diag["encoder_errors"] == [0, 0, 0, 0]
     assert 0 < diag["tick_cycles_sum"] / diag["tick_count"] <= diag["tick_cycles_max"] < period_cycles
     assert diag["stack_free_min"] >= 256 and diag["ram_static"] > 0
-    assert st0["diag"]["tick_period_cycles"] == period_cycles
-    # the window is the ticks since the reading before (the text status; STATUS answers within a
-    # couple of ticks of its DIAG)
-    ticks_between = second["status"]["tick"] - int(re.search(r"^tick (\d+),", text.stdout, re.M).group(1))
-    assert abs(diag["tick_count"] - ticks_between) <= 3, (diag["tick_count"], ticks_between)
+    # the window is the ticks since the reading before (DIAG's tick is read just after the window
+    # is taken: a tick may fall between, at either reading)
+    assert abs(diag["tick_count"] - (diag["tick"] - d1["tick"])) <= 2, (diag, d1)
     cpu = next(line for line in text.stdout.splitlines() if line.startswith("device CPU"))
     assert "of the 128,000-cycle period" in cpu and "0 periods lost" in cpu, cpu
     mean_pct, max_pct = (float(v) for v in re.findall(r"\(([\d.]+) %", cpu))
